@@ -1,0 +1,71 @@
+"""A floor plan as the converter understood it: which pixels are navigable floor.
+
+Every input format (raster images, the paper's ASCII grids) ends up as a
+`PlanMask`; everything downstream (grid, geometry, WAD) only sees this.
+This module imports neither vizdoom nor omgifol nor gymnasium.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+#: Map units per metre for plans given in metres (images). The Doom player is
+#: 32 units wide (0.5 m at this scale, robot-sized) and a 0.8 m doorway is 51 units.
+DEFAULT_UNITS_PER_M = 64.0
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".gif", ".tif", ".tiff", ".webp")
+GRID_SUFFIXES = (".txt",)
+PLAN_SUFFIXES = IMAGE_SUFFIXES + GRID_SUFFIXES
+
+
+class PlanError(ValueError):
+    """A plan that cannot become a scene. ``str(error)`` is a one-line reason."""
+
+
+@dataclass(frozen=True)
+class PlanMask:
+    """Navigable floor of one plan at the plan's own resolution.
+
+    ``free[row, col]`` is True where the player may stand (inside the apartment,
+    not wall). Row 0 is the top of the picture. Pockets (disconnected free
+    regions) may still be present: the grid step keeps the largest one.
+    """
+
+    free: np.ndarray
+    units_per_px: float
+    px_per_m: float | None = None
+    goal_px: tuple[float, float] | None = None  # (row, col) of a goal marker
+    warnings: tuple[str, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        if self.free.dtype != bool or self.free.ndim != 2:
+            raise TypeError("PlanMask.free must be a 2-D bool array")
+        if not self.units_per_px > 0:
+            raise ValueError("units_per_px must be positive")
+
+
+def load_plan(
+    path: Path,
+    *,
+    units_per_m: float = DEFAULT_UNITS_PER_M,
+    px_per_m: float | None = None,
+) -> PlanMask:
+    """Read an ASCII grid (``.txt``) or a floor-plan image into a `PlanMask`.
+
+    Raises `PlanError` with a one-line reason for anything that is not a usable plan.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix in GRID_SUFFIXES:
+        from vin_doom.plan_ascii import load_ascii_plan
+
+        return load_ascii_plan(path)
+    if suffix in IMAGE_SUFFIXES:
+        from vin_doom.plan_image import load_image_plan
+
+        return load_image_plan(path, units_per_m=units_per_m, px_per_m=px_per_m)
+    raise PlanError(f"unsupported plan type {suffix or '(no suffix)'!r}; expected one of "
+                    f"{', '.join(PLAN_SUFFIXES)}")
