@@ -1,0 +1,29 @@
+"""Shared fixtures. Tests that need ``../shared`` skip with a reason where it is absent."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("VIN_SHARED", REPO.parent / "shared"))
+REFERENCE = SHARED / "vin-reference"
+
+
+def reference_path(*parts: str) -> Path:
+    """A path under ../shared/vin-reference, or skip the test saying why."""
+    path = REFERENCE.joinpath(*parts)
+    if not path.exists():
+        pytest.skip(f"{path} not found: the authors' reference data lives in ../shared (CI has it)")
+    return path
+
+
+@pytest.fixture
+def in_tmp_cwd(tmp_path, monkeypatch):
+    """Run in an empty working directory and fail if anything is left in it."""
+    monkeypatch.chdir(tmp_path)
+    yield tmp_path
+    leftovers = sorted(p.name for p in tmp_path.iterdir() if p.name.startswith("_vizdoom"))
+    assert not leftovers, f"ViZDoom left files in the working directory: {leftovers}"

@@ -1,0 +1,141 @@
+"""The ``vin`` command line. Each command parses options and calls the library."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from vin_doom.plan import DEFAULT_UNITS_PER_M
+
+app = typer.Typer(
+    help="vin-doom: floor plans to ViZDoom navigation scenarios, and agents that learn them.",
+    no_args_is_help=True,
+    add_completion=False,
+)
+plans_app = typer.Typer(help="Floor-plan utilities.", no_args_is_help=True)
+app.add_typer(plans_app, name="plans")
+
+console = Console(stderr=True)
+
+UnitsPerM = Annotated[
+    float, typer.Option(help="Map units per metre for image plans.", min=8.0, max=512.0)
+]
+PxPerM = Annotated[
+    float | None,
+    typer.Option(help="Image pixels per metre; estimated from wall thickness when omitted."),
+]
+
+
+def _fail(message: str) -> None:
+    console.print(f"[red]error:[/red] {message}", highlight=False)
+    raise typer.Exit(1)
+
+
+@app.command("build-wads")
+def build_wads(
+    plans: Annotated[
+        Path, typer.Argument(help="Folder of plans (images and .txt grids) or one plan.")
+    ],
+    out: Annotated[Path, typer.Option(help="Output folder for the scenarios.")] = Path("wads"),
+    units_per_m: UnitsPerM = DEFAULT_UNITS_PER_M,
+    px_per_m: PxPerM = None,
+    jobs: Annotated[int, typer.Option(help="Parallel build processes (0 = one per core).")] = 0,
+    view: Annotated[
+        bool, typer.Option(help="Render the first-person half of each preview with ViZDoom.")
+    ] = True,
+) -> None:
+    """Convert every floor plan in PLANS into wads/<scene>.wad, .cfg, .json and .png."""
+    from vin_doom.build import BuildOptions, build_folder, find_plans
+
+    if plans.is_dir():
+        plan_files = find_plans(plans)
+        if not plan_files:
+            _fail(f"{plans}: no plan files (.png, .jpg, .txt, ...) in this folder")
+    elif plans.is_file():
+        plan_files = [plans]
+    else:
+        _fail(f"{plans}: no such file or folder")
+    options = BuildOptions(units_per_m=units_per_m, px_per_m=px_per_m, first_person_preview=view)
+    started = time.perf_counter()
+    with Progress(
+        TextColumn("[bold]building[/bold]"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TextColumn("{task.description}"),
+        console=console,
+        transient=True,
+    ) as progress:
+        task = progress.add_task("", total=len(plan_files))
+
+        def report(result) -> None:
+            progress.advance(task)
+            progress.update(task, description=result.scene)
+            for warning in result.warnings:
+                progress.console.print(
+                    f"[yellow]warning:[/yellow] {result.plan}: {warning}", highlight=False
+                )
+            if result.error:
+                progress.console.print(f"[red]error:[/red] {result.error}", highlight=False)
+
+        batch = build_folder(plan_files, out, options, jobs=jobs or None, on_result=report)
+    elapsed = time.perf_counter() - started
+    built = len(batch.results) - len(batch.failed)
+    console.print(
+        f"built {built} of {len(batch.results)} scene(s) into {out}/ in {elapsed:.1f} s"
+        + (
+            f"; aliases: {', '.join(f'{a}->{s}' for a, s in batch.aliases.items())}"
+            if batch.aliases
+            else ""
+        ),
+        highlight=False,
+    )
+    if batch.failed:
+        raise typer.Exit(1)
+
+
+@app.command()
+def inspect(
+    plan: Annotated[Path, typer.Argument(help="A floor-plan image or .txt grid.")],
+    mask_out: Annotated[
+        Path | None,
+        typer.Option(
+            help="Write the navigable mask here (PNG, plan resolution, white = navigable)."
+        ),
+    ] = None,
+    units_per_m: UnitsPerM = DEFAULT_UNITS_PER_M,
+    px_per_m: PxPerM = None,
+) -> None:
+    """Show what the converter understood of PLAN: scale, navigable area, pockets, goal."""
+    from vin_doom.inspection import inspect_plan
+
+    try:
+        report = inspect_plan(plan, units_per_m=units_per_m, px_per_m=px_per_m, mask_out=mask_out)
+    except Exception as error:  # PlanError and I/O errors alike end in one line
+        _fail(f"{plan}: {error}")
+    for line in report:
+        typer.echo(line)
+
+
+@plans_app.command("generate")
+def plans_generate(
+    out: Annotated[Path, typer.Argument(help="Folder to write the plan images into.")] = Path(
+        "plans"
+    ),
+    per_set: Annotated[int, typer.Option(help="Plans per bedroom count (1-4).", min=1)] = 20,
+    seed: Annotated[int, typer.Option(help="Seed of the whole set.")] = 0,
+) -> None:
+    """Generate apartment floor plans, drawn like real-estate plans, 1-4 bedrooms."""
+    from vin_doom.plan_generator import generate_plan_set
+
+    paths = generate_plan_set(out, per_set=per_set, seed=seed)
+    console.print(f"wrote {len(paths)} plans to {out}/", highlight=False)
+
+
+if __name__ == "__main__":
+    app()
