@@ -89,7 +89,7 @@ def build_scene(plan: Path, out_dir: Path, options: BuildOptions = BuildOptions(
         view = first_person_view(staging / f"{scene}.cfg") if options.first_person_preview else None
         title = f"{scene}  ({len(info.placement.starts)} starts, {info.linedefs} walls)"
         preview = compose_preview(title, top_view(info.grid, loops, info.placement), view)
-        preview.save(staging / f"{scene}.png", optimize=True)
+        preview.save(staging / f"{scene}.png")
         outputs = []
         for suffix in SCENE_SUFFIXES:
             target = out_dir / f"{scene}{suffix}"

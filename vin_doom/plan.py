@@ -67,5 +67,7 @@ def load_plan(
         from vin_doom.plan_image import load_image_plan
 
         return load_image_plan(path, units_per_m=units_per_m, px_per_m=px_per_m)
-    raise PlanError(f"unsupported plan type {suffix or '(no suffix)'!r}; expected one of "
-                    f"{', '.join(PLAN_SUFFIXES)}")
+    raise PlanError(
+        f"unsupported plan type {suffix or '(no suffix)'!r}; expected one of "
+        f"{', '.join(PLAN_SUFFIXES)}"
+    )

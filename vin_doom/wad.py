@@ -10,6 +10,7 @@ ZDoom builds nodes for a map that ships none.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from pathlib import Path
@@ -49,6 +50,7 @@ SPECIAL_W1_EXIT_LEVEL = 52
 EXIT_RING_SIDES = 8
 
 
+@functools.cache
 def earth_flat() -> bytes:
     """The floor/ceiling flat: 64x64 raw palette indices averaging to earth yellow.
 

@@ -1,0 +1,49 @@
+"""Checks shared by the shipped-scene and reference-grid tests: run a built scene."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from vin_doom.engine import Engine
+from vin_doom.oracle import GeodesicOracle
+from vin_doom.scenario import MAP_EXIT_REWARD, read_scene_info
+
+FRAME_SKIP = 4
+MAX_STEPS = 525  # the 2100-tic timeout at frame skip 4
+
+
+def oracle_episodes(folder: Path, scene: str, episodes: int, seed: int = 0) -> list[str]:
+    """Drive the geodesic oracle from random deathmatch starts; return failures."""
+    info = read_scene_info(folder / f"{scene}.json")
+    oracle = GeodesicOracle(info.grid, info.placement.goal)
+    buttons = np.eye(3, dtype=int).tolist()
+    failures = []
+    with Engine(folder / f"{scene}.cfg", seed=seed) as engine:
+        game = engine.game
+        for episode in range(episodes):
+            game.new_episode()
+            x, y = game.get_state().game_variables[:2]
+            start, total, steps = (round(x), round(y)), 0.0, 0
+            while not game.is_episode_finished() and steps < MAX_STEPS:
+                x, y, _, angle = game.get_state().game_variables[:4]
+                total += game.make_action(buttons[oracle.act(x, y, angle)], FRAME_SKIP)
+                steps += 1
+            if game.is_episode_timeout_reached() or total < MAP_EXIT_REWARD - 1:
+                failures.append(f"{scene} episode {episode}: from {start}, reward {total:.3f}")
+    return failures
+
+
+def _episodes_job(args: tuple[Path, str, int, int]) -> list[str]:
+    return oracle_episodes(*args)
+
+
+def oracle_episodes_everywhere(folder: Path, scenes: list[str], episodes: int, seed: int = 0):
+    """`oracle_episodes` for many scenes, on every core; returns all failures."""
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    work = [(folder, scene, episodes, seed) for scene in scenes]
+    with ProcessPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        return [failure for failures in pool.map(_episodes_job, work) for failure in failures]

@@ -1,0 +1,114 @@
+"""`vin` as a user runs it: a real subprocess of the installed entry point."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+ROOMS = "XXXXXXXXX\nX   X   X\nX       X\nX   X   X\nXXXXXXXXX\n"
+
+
+def vin(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    executable = shutil.which("vin") or str(Path(sys.executable).with_name("vin"))
+    return subprocess.run(
+        [executable, *args], cwd=cwd, capture_output=True, text=True, timeout=300, check=False
+    )
+
+
+def error_lines(result: subprocess.CompletedProcess) -> list[str]:
+    return [line for line in result.stderr.splitlines() if line.startswith("error:")]
+
+
+def test_help_lists_the_commands(tmp_path):
+    result = vin("--help", cwd=tmp_path)
+    assert result.returncode == 0
+    for command in ("build-wads", "inspect", "plans"):
+        assert command in result.stdout
+
+
+@pytest.mark.engine
+def test_build_wads_builds_good_plans_and_reports_bad_ones(tmp_path):
+    plans = tmp_path / "plans"
+    plans.mkdir()
+    (plans / "rooms.txt").write_text(ROOMS)
+    (plans / "withgoal.txt").write_text(
+        ROOMS.replace("X   X   X\nX       X", "X   X   X\nX     G X")
+    )
+    (plans / "notimage.png").write_text("this is not a png")
+    (plans / "empty.txt").write_text("")
+    (plans / "goaloutside.txt").write_text("XXXXX\nX   X G\nX   X\nXXXXX\n")
+    (plans / "open.txt").write_text("X X X\n     \nX   X\n")
+    (plans / "README.md").write_text("not a plan: ignored")
+    result = vin("build-wads", "plans", "--out", "wads", cwd=tmp_path)
+    assert result.returncode == 1, result.stderr
+    errors = error_lines(result)
+    assert len(errors) == 4, result.stderr
+    for name, reason in [
+        ("notimage.png", "not a readable image"),
+        ("empty.txt", "empty grid"),
+        ("goaloutside.txt", "goal marker is outside the navigable space"),
+        ("open.txt", "no enclosed free space"),
+    ]:
+        assert any(f"plans/{name}: " in e and reason in e for e in errors), (name, errors)
+    wads = tmp_path / "wads"
+    built = sorted(p.name for p in wads.iterdir())
+    expected = sorted(
+        f"{s}{x}" for s in ("rooms", "withgoal") for x in (".wad", ".cfg", ".json", ".png")
+    )
+    assert built == sorted([*expected, "index.json"]), "failed plans must leave no file"
+    assert json.loads((wads / "index.json").read_text())["scenes"] == ["rooms", "withgoal"]
+    assert "built 2 of 6 scene(s)" in result.stderr
+    assert not any(p.name.startswith("_vizdoom") for p in tmp_path.iterdir())
+
+
+def test_build_wads_on_a_missing_folder(tmp_path):
+    result = vin("build-wads", "nowhere", cwd=tmp_path)
+    assert result.returncode == 1
+    assert error_lines(result) == ["error: nowhere: no such file or folder"]
+
+
+def test_build_wads_on_a_folder_without_plans(tmp_path):
+    (tmp_path / "plans").mkdir()
+    result = vin("build-wads", "plans", cwd=tmp_path)
+    assert result.returncode == 1
+    assert "no plan files" in error_lines(result)[0]
+    assert not (tmp_path / "wads").exists()
+
+
+def test_inspect_writes_the_mask_at_plan_resolution(tmp_path):
+    (tmp_path / "rooms.txt").write_text(ROOMS)
+    result = vin("inspect", "rooms.txt", "--mask-out", "mask.png", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert "navigable area" in result.stdout
+    mask = np.array(Image.open(tmp_path / "mask.png"))
+    assert mask.dtype == np.uint8 and set(np.unique(mask)) == {0, 255}
+    assert mask.shape == ((5 + 2) * 12, (9 + 2) * 12)  # the grid's own 8-unit pixels
+
+
+@pytest.mark.parametrize(
+    "content, reason",
+    [
+        (b"\x89PNG\r\n\x1a\nbroken", "not a readable image"),
+        (None, "no enclosed"),
+    ],
+)
+def test_inspect_bad_input_is_one_line_and_writes_nothing(tmp_path, content, reason):
+    if content is None:
+        (tmp_path / "plan.txt").write_text("X X\n   \n")
+        name = "plan.txt"
+    else:
+        (tmp_path / "plan.png").write_bytes(content)
+        name = "plan.png"
+    result = vin("inspect", name, "--mask-out", "mask.png", cwd=tmp_path)
+    assert result.returncode == 1
+    errors = error_lines(result)
+    assert len(errors) == 1 and errors[0].startswith(f"error: {name}: ") and reason in errors[0]
+    assert not (tmp_path / "mask.png").exists()
+    assert "Traceback" not in result.stderr

@@ -1,0 +1,354 @@
+"""Raster floor plans (PNG/JPEG...) to a navigable-floor `PlanMask`.
+
+The plans we care about are the coloured apartment plans of Chinese real-estate
+sites: dark-grey thick walls, textured room fills (wood, tile, grey bathrooms, a
+dark warm-grey kitchen), door arcs, windows drawn as white gaps with thin lines,
+bay windows as light boxes beyond the outer wall, dimension lines and text, all
+on a white page, usually JPEG-compressed.
+
+The pipeline, and why each step exists:
+
+1. Classify pixels by colour. *Wall ink* is dark and neutral-to-cool grey
+   (kitchen fills are about as dark but warmer); *paper* is bright and neutral
+   (the white page, window strips, the light grey bay-window boxes and door
+   arcs); everything else is *fill* (rooms, text, lines).
+2. Remove thin strokes (text, arcs, dimension lines, window lines) with a
+   morphological opening: they must neither be walls nor block the flood below.
+3. Measure the wall thickness (distance transform on the wall skeleton); it sets
+   the scale when none is given and sizes the later morphology.
+4. Flood "outside" from the (padded) image border through everything that is
+   not a wall or a room fill. Windows and the entrance door let the flood reach
+   the room fills but not cross them.
+5. Free = not outside, not wall, and more than about one wall thickness away
+   from outside: this carves window niches, the entrance gap and stray remnants
+   of text off the apartment, so the interior never touches the outside.
+
+Interior doors (gaps in walls between two fills) stay free, so rooms connect.
+No connectivity decision is taken here: the grid step keeps the largest region.
+This module imports neither vizdoom nor omgifol nor gymnasium nor torch.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from PIL import Image, UnidentifiedImageError
+from scipy import ndimage as ndi
+from skimage.morphology import disk, skeletonize
+
+from vin_doom.plan import DEFAULT_UNITS_PER_M, PlanError, PlanMask
+
+#: Largest image we decode (pixels); a 40 MP plan already needs ~1 GB of masks.
+MAX_PIXELS = 40_000_000
+#: Drawn wall thickness in metres assumed when the scale comes from the walls.
+DEFAULT_WALL_THICKNESS_M = 0.24
+
+# --- colour classes (0..255 channels; hue measures use a 3x3 median against JPEG noise) ---
+#: Wall ink is darker than this mean grey (wall fills ~115, outlines ~70; kitchen
+#: fills ~125 are told apart by warmth, not brightness).
+WALL_MAX_GREY = 140.0
+#: Wall ink is neutral or cool: red minus blue below this. Kitchen and bathroom
+#: fills are warm (R - B ~ 13-16), wall grey is slightly blue (R - B ~ -5).
+WALL_MAX_WARMTH = 6.0
+#: ... and not saturated (red goal markers, coloured lines are not walls).
+WALL_MAX_CHROMA = 30.0
+#: Paper (page, window strips, bay-window boxes, door arcs) is brighter than this...
+PAPER_MIN_GREY = 200.0
+#: ... and neutral: max - min channel below this. Cream tile fills have ~16.
+PAPER_MAX_CHROMA = 10.0
+
+# --- goal marker ---
+GOAL_MIN_RED = 200
+GOAL_MAX_GREEN_BLUE = 60
+GOAL_MIN_AREA_PX = 20
+
+# --- wall thickness and scale ---
+#: First-pass stroke removal: strokes up to this many px wide (text, lines) go.
+FIRST_PASS_STROKE_PX = 4
+#: Walls thinner than this cannot be told from text strokes.
+MIN_WALL_PX = 3.0
+#: Walls thicker than this fraction of the shorter image side are not walls.
+MAX_WALL_FRACTION = 0.08
+#: Plausible drawing scales (px per metre) for an estimated scale.
+MIN_PX_PER_M = 5.0
+MAX_PX_PER_M = 2000.0
+#: Stroke-removal disk diameter as a fraction of the (median) wall thickness.
+#: Partition walls can be half as thick as the outer walls, so stay well below 1/2.
+STROKE_FRACTION = 1.0 / 3.0
+#: ... but never thinner than this (px), or 1-2 px text strokes would survive.
+MIN_STROKE_PX = 3.0
+#: Wall components smaller than this many squared wall thicknesses are specks
+#: (texture, leftover glyphs), not walls.
+MIN_WALL_AREA_WALLS2 = 1.0
+#: The open page is paper where a disk of this many wall thicknesses fits; door
+#: arcs and sliding-door strips inside the apartment are narrower.
+OPEN_PAGE_WALLS = 3.0
+#: Outside reaches this many wall thicknesses from the open page into paper:
+#: window strips and door gaps lie within one wall thickness of the page.
+REACH_WALLS = 1.5
+#: Openings up to this radius (px) use a structuring element, larger ones the EDT.
+SMALL_DISK_RADIUS_PX = 5
+#: Free pixels within this many wall thicknesses of outside are carved away.
+OUTSIDE_MARGIN_WALLS = 1.0
+
+
+def _open(mask: np.ndarray, diameter: float) -> np.ndarray:
+    """Opening by a disk: removes strokes narrower than ``diameter`` px.
+
+    Small disks use plain binary morphology; large ones are built from two
+    Euclidean distance transforms, whose cost does not grow with the disk (a
+    40 px structuring element takes ~0.6 s with binary_opening, ~0.06 s here).
+    Pixels beyond the border count as set, so shapes touching it survive.
+    """
+    radius = (diameter - 1) / 2.0
+    if radius <= 0:
+        return mask
+    pad = int(np.ceil(radius)) + 1
+    padded = np.pad(mask, pad, constant_values=True)
+    if radius <= SMALL_DISK_RADIUS_PX:
+        # Round down: a too-large disk would erase thin partition walls.
+        opened = ndi.binary_opening(padded, structure=disk(max(1, int(radius))))
+    else:
+        core = ndi.distance_transform_edt(padded) > radius
+        opened = ndi.distance_transform_edt(~core) <= radius
+    return opened[pad:-pad, pad:-pad] & mask
+
+
+def _classify(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Wall-ink and paper masks from colour alone (see the module docstring)."""
+    # Brightness per pixel keeps wall edges sharp (thickness is measured on it);
+    # hue measures get a 3x3 median against JPEG chroma noise (a median, not a
+    # mean, so a wall pixel next to an orange fill is not coloured by it).
+    px = rgb.astype(np.int16)
+    r, g, b = px[..., 0], px[..., 1], px[..., 2]
+    grey = (r + g + b) / 3.0
+    warmth = ndi.median_filter(r - b, size=3)
+    chroma = ndi.median_filter(
+        np.maximum(np.maximum(r, g), b) - np.minimum(np.minimum(r, g), b), size=3
+    )
+    wall = (grey < WALL_MAX_GREY) & (warmth < WALL_MAX_WARMTH) & (chroma < WALL_MAX_CHROMA)
+    paper = (grey > PAPER_MIN_GREY) & (chroma < PAPER_MAX_CHROMA)
+    return wall, paper
+
+
+def _goal_blob(rgb: np.ndarray) -> np.ndarray | None:
+    """Mask of the largest pure-red blob, or None when there is no goal marker."""
+    red = (
+        (rgb[..., 0] > GOAL_MIN_RED)
+        & (rgb[..., 1] < GOAL_MAX_GREEN_BLUE)
+        & (rgb[..., 2] < GOAL_MAX_GREEN_BLUE)
+    )
+    if red.sum() < GOAL_MIN_AREA_PX:
+        return None
+    labels, _ = ndi.label(red, structure=np.ones((3, 3), bool))
+    sizes = np.bincount(labels.ravel())
+    sizes[0] = 0
+    best = int(sizes.argmax())
+    if sizes[best] < GOAL_MIN_AREA_PX:
+        return None
+    return labels == best
+
+
+def _wall_thickness_px(wall: np.ndarray) -> float | None:
+    """Typical wall thickness: twice the distance-to-edge along the wall skeleton.
+
+    The median over skeleton pixels is dominated by the long straight walls;
+    corners and T-junctions (thicker) and leftover glyphs (thinner) are outliers.
+    """
+    if not wall.any():
+        return None
+    dist = ndi.distance_transform_edt(wall)
+    skel = skeletonize(wall)
+    values = dist[skel]
+    if values.size == 0:
+        return None
+    # edt counts the centre pixel: a wall of width w has max distance ~ (w + 1) / 2.
+    return float(2.0 * np.median(values) - 0.5)
+
+
+def _remove_specks(mask: np.ndarray, min_area: float) -> np.ndarray:
+    """Drop connected components smaller than ``min_area`` pixels."""
+    labels, n = ndi.label(mask, structure=np.ones((3, 3), bool))
+    if n == 0:
+        return mask
+    sizes = np.bincount(labels.ravel())
+    keep = sizes >= min_area
+    keep[0] = False
+    return keep[labels]
+
+
+def _outside(paper: np.ndarray, wall: np.ndarray, stroke: float, wall_px: float) -> np.ndarray:
+    """The page around the apartment, including window strips and the entrance gap.
+
+    Paper-coloured pixels also occur inside (sliding-door strips, door arcs, white
+    halos around labels) and touch the outside through windows and the entrance
+    door, so a plain flood would leak along them. Instead the flood runs through
+    *open* page only (paper where a disk of a few wall thicknesses fits, after
+    thin strokes are erased), and the result grows back into paper by about one
+    wall thickness (geodesically): enough to fill window strips and door gaps,
+    not enough to follow a strip into the apartment.
+    """
+    page = ~(_open(~paper, stroke) | wall)  # paper with text and thin lines erased
+    # A ring of page wide enough for the disk, so plans that fill the image
+    # (no margin) still get an open page around them.
+    ring = int(np.ceil(OPEN_PAGE_WALLS * wall_px)) + 2
+    page = np.pad(page, ring, constant_values=True)
+    core = _open(page, OPEN_PAGE_WALLS * wall_px)
+    labels, _ = ndi.label(core)
+    border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    core = np.isin(labels, border[border > 0])
+    # Geodesic growth (through page pixels only): a hairline of paper along the
+    # inside of a wall must not carry the outside along it, as a Euclidean
+    # distance through the wall would.
+    steps = max(1, int(np.ceil(REACH_WALLS * wall_px)))
+    outside = ndi.binary_dilation(core, iterations=steps, mask=page | core)
+    return outside[ring:-ring, ring:-ring]
+
+
+def image_to_mask(
+    rgb: np.ndarray,
+    *,
+    units_per_m: float = DEFAULT_UNITS_PER_M,
+    px_per_m: float | None = None,
+    wall_thickness_m: float = DEFAULT_WALL_THICKNESS_M,
+) -> PlanMask:
+    """Navigable floor of an RGB floor-plan image, at the image's resolution.
+
+    ``px_per_m`` None means: estimate it as measured wall thickness (px) over
+    ``wall_thickness_m``. Raises `PlanError` when no apartment can be found.
+    """
+    rgb = np.asarray(rgb)
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        raise PlanError(f"expected an (H, W, 3) uint8 image, got {rgb.dtype} {rgb.shape}")
+    height, width = rgb.shape[:2]
+    if height < 8 or width < 8:
+        raise PlanError(f"image too small ({width}x{height} px)")
+    if px_per_m is not None and not px_per_m > 0:
+        raise PlanError(f"px_per_m must be positive, got {px_per_m}")
+    if not units_per_m > 0:
+        raise PlanError(f"units_per_m must be positive, got {units_per_m}")
+    warnings: list[str] = []
+
+    goal = _goal_blob(rgb)
+    wall_ink, paper = _classify(rgb)
+    if goal is not None:
+        near_goal = ndi.binary_dilation(goal, iterations=2)
+        wall_ink &= ~near_goal
+        paper &= ~near_goal
+
+    # Pad with paper so plans that touch the border still have an outside.
+    pad = max(8, min(height, width) // 50)
+    wall_ink = np.pad(wall_ink, pad, constant_values=False)
+    paper = np.pad(paper, pad, constant_values=True)
+    inner = (slice(pad, pad + height), slice(pad, pad + width))
+
+    if wall_ink[inner].all():
+        raise PlanError("the image is all wall: no floor to walk on")
+    if not wall_ink.any():
+        raise PlanError("no walls found (expected dark-grey wall lines on a light plan)")
+
+    # Wall thickness: remove text-sized strokes, then measure what is left.
+    first = _open(wall_ink, FIRST_PASS_STROKE_PX)
+    wall_px = _wall_thickness_px(first)
+    if wall_px is None:
+        wall_px = _wall_thickness_px(wall_ink)
+    if wall_px is None:
+        raise PlanError("no walls found (only thin lines or text)")
+    max_wall_px = MAX_WALL_FRACTION * min(height, width)
+    if px_per_m is None:
+        if wall_px < MIN_WALL_PX or wall_px > max_wall_px:
+            raise PlanError(
+                f"cannot estimate the scale: measured wall thickness {wall_px:.1f} px is "
+                f"implausible (expected {MIN_WALL_PX:g}-{max_wall_px:.0f} px); pass px_per_m"
+            )
+        px_per_m = wall_px / wall_thickness_m
+        if not MIN_PX_PER_M <= px_per_m <= MAX_PX_PER_M:
+            raise PlanError(
+                f"cannot estimate the scale: {px_per_m:.1f} px/m from the walls is outside "
+                f"{MIN_PX_PER_M:g}-{MAX_PX_PER_M:g}; pass px_per_m"
+            )
+        warnings.append(
+            f"scale estimated from wall thickness: {px_per_m:.1f} px/m "
+            f"({wall_px:.1f} px walls taken as {wall_thickness_m:g} m)"
+        )
+    elif not MIN_WALL_PX <= wall_px <= max_wall_px:
+        # Trust the given scale for the morphology sizes too.
+        wall_px = max(MIN_WALL_PX, min(max_wall_px, wall_thickness_m * px_per_m))
+
+    # Clean walls: strokes under a third of a wall (text, arcs) and specks are not walls.
+    stroke = max(MIN_STROKE_PX, STROKE_FRACTION * wall_px)
+    wall = _open(wall_ink, stroke)
+    wall = _remove_specks(wall, MIN_WALL_AREA_WALLS2 * wall_px**2)
+
+    outside = _outside(paper, wall, stroke, wall_px)
+
+    margin = OUTSIDE_MARGIN_WALLS * wall_px
+    far_from_outside = ndi.distance_transform_edt(~outside) > margin
+    free = (far_from_outside & ~wall)[inner]
+    if goal is not None:
+        free |= goal & far_from_outside[inner]
+
+    if not free.any():
+        if (~outside[inner] & ~wall[inner]).any():
+            raise PlanError("no enclosed space: every room touches the outside")
+        raise PlanError("no navigable floor: nothing enclosed by walls")
+
+    goal_px: tuple[float, float] | None = None
+    if goal is not None:
+        rows, cols = np.nonzero(goal)
+        goal_px = (float(rows.mean()), float(cols.mean()))
+        if not free[round(goal_px[0]), round(goal_px[1])]:
+            warnings.append(
+                f"goal marker at row {goal_px[0]:.0f}, col {goal_px[1]:.0f} is not on free floor"
+            )
+
+    return PlanMask(
+        free=free,
+        units_per_px=units_per_m / px_per_m,
+        px_per_m=float(px_per_m),
+        goal_px=goal_px,
+        warnings=tuple(warnings),
+    )
+
+
+def _to_rgb(image: Image.Image) -> np.ndarray:
+    """Any PIL mode to (H, W, 3) uint8; transparency is composited on white paper."""
+    if image.mode in ("RGBA", "LA", "PA") or (image.mode == "P" and "transparency" in image.info):
+        rgba = image.convert("RGBA")
+        page = Image.new("RGBA", rgba.size, (255, 255, 255, 255))
+        image = Image.alpha_composite(page, rgba)
+    return np.asarray(image.convert("RGB"), dtype=np.uint8)
+
+
+def load_image_plan(
+    path: Path,
+    *,
+    units_per_m: float = DEFAULT_UNITS_PER_M,
+    px_per_m: float | None = None,
+) -> PlanMask:
+    """Read a floor-plan image file into a `PlanMask` (see `image_to_mask`).
+
+    The size is checked from the header before decoding, so a huge or hostile
+    file fails fast with a `PlanError` instead of exhausting memory.
+    """
+    path = Path(path)
+    try:
+        with Image.open(path) as image:
+            width, height = image.size
+            if width * height > MAX_PIXELS:
+                raise PlanError(
+                    f"image too large: {width}x{height} px "
+                    f"(limit {MAX_PIXELS // 1_000_000} megapixels)"
+                )
+            image.load()
+            rgb = _to_rgb(image)
+    except PlanError:
+        raise
+    except FileNotFoundError as error:
+        raise PlanError(f"file not found: {error.filename}") from error
+    except (UnidentifiedImageError, Image.DecompressionBombError) as error:
+        raise PlanError(f"not a readable image ({type(error).__name__})") from error
+    except (OSError, ValueError, SyntaxError) as error:
+        raise PlanError(f"cannot decode image: {error}") from error
+    return image_to_mask(rgb, units_per_m=units_per_m, px_per_m=px_per_m)
