@@ -107,3 +107,17 @@ def test_geodesic_distance_goes_around_walls():
         np.isinf(geodesic_distance(free & ~np.eye(20, dtype=bool), (0, 1), 8)[19, 18]) is np.False_
     )
     assert d[19, 1] == pytest.approx(8.0)
+
+
+def test_small_wall_specks_become_floor_but_pillars_stay():
+    from vin_doom.grid import fill_specks
+
+    free = np.zeros((30, 30), bool)
+    free[2:28, 2:28] = True
+    free[5:7, 5:7] = False  # 4 cells: a leftover of text
+    free[15:21, 15:21] = False  # 36 cells: a pillar
+    free[2:4, 10:12] = False  # small, but attached to the outer wall: a wall stub
+    cleaned = fill_specks(free)
+    assert cleaned[5:7, 5:7].all()
+    assert not cleaned[15:21, 15:21].any()
+    assert not cleaned[2:4, 10:12].any()

@@ -55,6 +55,9 @@ CROP_MARGIN_CELLS = 2
 #: A region cut off by a too-narrow doorway counts when a player could stand in
 #: it comfortably: at least this many reachable cells.
 MIN_CUT_OFF_CELLS = 64
+#: Wall islands smaller than this (cells, i.e. about 0.5 m x 0.5 m at 64 units/m)
+#: standing free inside a room are leftovers of text or symbols, not pillars.
+MAX_SPECK_CELLS = 16
 #: Largest grid we build (Doom vertex coordinates are 16-bit).
 MAX_GRID_CELLS_SIDE = 4000
 
@@ -132,6 +135,18 @@ def resample(free: np.ndarray, px_per_cell: float) -> np.ndarray:
     return count * 2 >= area
 
 
+def fill_specks(free: np.ndarray, max_cells: int = MAX_SPECK_CELLS) -> np.ndarray:
+    """Turn small wall islands that touch no other wall into floor."""
+    walls, count = ndimage.label(np.pad(~free, 1))
+    if count == 0:
+        return free.copy()
+    sizes = np.bincount(walls.ravel())
+    speck = sizes <= max_cells
+    speck[0] = False
+    speck[walls[0, 0]] = False  # the wall around the map is never a speck
+    return free | speck[walls[1:-1, 1:-1]]
+
+
 def largest_component(free: np.ndarray) -> tuple[np.ndarray, list[int]]:
     """The largest 4-connected free region and the sizes (cells) of the others."""
     labels, count = ndimage.label(free)
@@ -163,7 +178,7 @@ def grid_from_mask(
             f"plan is {free.shape[1] * cell} x {free.shape[0] * cell} map units; at most "
             f"{MAX_GRID_CELLS_SIDE * cell} per side fits a Doom map (give a smaller scale)"
         )
-    free = remove_diagonal_contacts(free)
+    free = remove_diagonal_contacts(fill_specks(free))
     free, pockets = largest_component(free)
     if not free.any():
         raise PlanError("no navigable space at this scale")
