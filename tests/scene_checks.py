@@ -12,6 +12,7 @@ from vin_doom.scenario import MAP_EXIT_REWARD, read_scene_info
 
 FRAME_SKIP = 4
 MAX_STEPS = 525  # the 2100-tic timeout at frame skip 4
+GOAL_THING = "TallRedColumn"
 
 
 def oracle_episodes(folder: Path, scene: str, episodes: int, seed: int = 0) -> list[str]:
@@ -25,13 +26,17 @@ def oracle_episodes(folder: Path, scene: str, episodes: int, seed: int = 0) -> l
         for episode in range(episodes):
             game.new_episode()
             x, y = game.get_state().game_variables[:2]
-            start, total, steps = (round(x), round(y)), 0.0, 0
+            start, total, steps, saw_goal = (round(x), round(y)), 0.0, 0, False
             while not game.is_episode_finished() and steps < MAX_STEPS:
-                x, y, _, angle = game.get_state().game_variables[:4]
+                state = game.get_state()
+                x, y, _, angle = state.game_variables[:4]
+                saw_goal |= any(label.object_name == GOAL_THING for label in state.labels)
                 total += game.make_action(buttons[oracle.act(x, y, angle)], FRAME_SKIP)
                 steps += 1
             if game.is_episode_timeout_reached() or total < MAP_EXIT_REWARD - 1:
                 failures.append(f"{scene} episode {episode}: from {start}, reward {total:.3f}")
+            elif not saw_goal:  # it walked up to the pillar: the labels buffer must show it
+                failures.append(f"{scene} episode {episode}: goal never in the labels buffer")
     return failures
 
 

@@ -161,13 +161,14 @@ def test_scale_is_estimated_from_the_wall_thickness() -> None:
     mask = _mask(_apartment(), wall_thickness_m=0.24)
     assert mask.px_per_m == pytest.approx(WALL_PX / 0.24, rel=0.1)
     assert mask.units_per_px == pytest.approx(DEFAULT_UNITS_PER_M / mask.px_per_m)
-    assert any("scale estimated from wall thickness" in w for w in mask.warnings)
+    assert mask.scale_note.startswith("estimated from") and "0.24 m" in mask.scale_note
 
 
 def test_given_scale_is_used_as_is() -> None:
     mask = _mask(_apartment(), px_per_m=40.0, units_per_m=32.0)
     assert mask.px_per_m == 40.0
     assert mask.units_per_px == pytest.approx(0.8)
+    assert mask.scale_note == "given"
     assert not any("scale" in w for w in mask.warnings)
 
 
@@ -307,7 +308,13 @@ def test_reference_plan_matches_hand_annotation(stem: str, reference_dir: Path) 
     rr, cc = polygon(rows, cols, free.shape)
     footprint = np.zeros_like(free)
     footprint[rr, cc] = True
-    assert not (apartment & ~footprint).any(), f"{stem}: free floor outside the footprint"
+    # Nothing outside is reachable: where the player's centre can be (the floor
+    # eroded by its 16-unit radius at this plan's scale) lies inside the footprint.
+    player_px = 16 / mask.units_per_px
+    reachable = ndi.distance_transform_edt(apartment) > player_px
+    assert not (reachable & ~footprint).any(), f"{stem}: player reaches outside the footprint"
+    # Pixel-level spill beyond the footprint (floor bumps into bay windows) stays tiny.
+    assert (apartment & ~footprint).sum() < 0.001 * apartment.sum(), f"{stem}: floor spills out"
     ratio = apartment.sum() / footprint.sum()
     assert 0.7 <= ratio <= 1.0, f"{stem}: apartment covers {ratio:.0%} of its footprint"
 

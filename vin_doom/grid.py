@@ -52,8 +52,8 @@ NAV_CELL_UNITS = 8
 PLAYER_RADIUS = 16
 #: Cells of wall kept around the free space after cropping.
 CROP_MARGIN_CELLS = 2
-#: A region cut off by a too-narrow doorway counts when a player could stand in
-#: it comfortably: at least this many reachable cells.
+#: A region counts (a cut-off room, a pocket worth a warning) from this many
+#: cells: 4096 square units, 1 m² at 64 units/m. Smaller ones are slivers.
 MIN_CUT_OFF_CELLS = 64
 #: Wall islands smaller than this (cells, i.e. about 0.5 m x 0.5 m at 64 units/m)
 #: standing free inside a room are leftovers of text or symbols, not pillars.
@@ -183,6 +183,7 @@ def grid_from_mask(
     if not free.any():
         raise PlanError("no navigable space at this scale")
     warnings = []
+    pockets = [size for size in pockets if size >= MIN_CUT_OFF_CELLS]  # others are slivers
     if pockets:
         warnings.append(
             f"dropped {len(pockets)} disconnected pocket(s) of "

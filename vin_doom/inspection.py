@@ -25,7 +25,10 @@ def inspect_plan(
     height, width = mask.free.shape
     lines = [f"plan: {plan} ({width} x {height} px)"]
     if mask.px_per_m is not None:
-        lines.append(f"scale: {mask.px_per_m:.1f} px/m, {mask.units_per_px:.3f} map units/px")
+        lines.append(
+            f"scale: {mask.px_per_m:.1f} px/m ({mask.scale_note}), "
+            f"{mask.units_per_px:.3f} map units/px"
+        )
     else:
         lines.append(f"scale: {mask.units_per_px:g} map units/px (grid)")
     area_units = float(grid.free.sum()) * grid.cell**2

@@ -39,6 +39,7 @@ class PlanMask:
     px_per_m: float | None = None
     goal_px: tuple[float, float] | None = None  # (row, col) of a goal marker
     warnings: tuple[str, ...] = field(default=())
+    scale_note: str = ""  # how px_per_m was found, for reports
 
     def __post_init__(self) -> None:
         if self.free.dtype != bool or self.free.ndim != 2:

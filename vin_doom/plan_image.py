@@ -83,14 +83,16 @@ MIN_STROKE_PX = 3.0
 MIN_WALL_AREA_WALLS2 = 1.0
 #: The open page is paper where a disk of this many wall thicknesses fits; door
 #: arcs and sliding-door strips inside the apartment are narrower.
-OPEN_PAGE_WALLS = 3.0
+OPEN_PAGE_WALLS = 4.5
 #: Outside reaches this many wall thicknesses from the open page into paper:
 #: window strips and door gaps lie within one wall thickness of the page.
-REACH_WALLS = 1.5
+REACH_WALLS = 1.1
 #: Openings up to this radius (px) use a structuring element, larger ones the EDT.
 SMALL_DISK_RADIUS_PX = 5
+#: Free regions smaller than a square of this side (m) are slivers, not rooms.
+MIN_ROOM_SIDE_M = 0.5
 #: Free pixels within this many wall thicknesses of outside are carved away.
-OUTSIDE_MARGIN_WALLS = 1.0
+OUTSIDE_MARGIN_WALLS = 0.5
 
 
 def _open(mask: np.ndarray, diameter: float) -> np.ndarray:
@@ -192,9 +194,10 @@ def _outside(paper: np.ndarray, wall: np.ndarray, stroke: float, wall_px: float)
     page = ~(_open(~paper, stroke) | wall)  # paper with text and thin lines erased
     # A ring of page wide enough for the disk, so plans that fill the image
     # (no margin) still get an open page around them.
-    ring = int(np.ceil(OPEN_PAGE_WALLS * wall_px)) + 2
+    open_page_px = OPEN_PAGE_WALLS * wall_px
+    ring = int(np.ceil(open_page_px)) + 2
     page = np.pad(page, ring, constant_values=True)
-    core = _open(page, OPEN_PAGE_WALLS * wall_px)
+    core = _open(page, open_page_px)
     labels, _ = ndi.label(core)
     border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
     core = np.isin(labels, border[border > 0])
@@ -229,6 +232,7 @@ def image_to_mask(
     if not units_per_m > 0:
         raise PlanError(f"units_per_m must be positive, got {units_per_m}")
     warnings: list[str] = []
+    scale_note = "given"
 
     goal = _goal_blob(rgb)
     wall_ink, paper = _classify(rgb)
@@ -268,10 +272,7 @@ def image_to_mask(
                 f"cannot estimate the scale: {px_per_m:.1f} px/m from the walls is outside "
                 f"{MIN_PX_PER_M:g}-{MAX_PX_PER_M:g}; pass px_per_m"
             )
-        warnings.append(
-            f"scale estimated from wall thickness: {px_per_m:.1f} px/m "
-            f"({wall_px:.1f} px walls taken as {wall_thickness_m:g} m)"
-        )
+        scale_note = f"estimated from {wall_px:.1f} px walls taken as {wall_thickness_m:g} m thick"
     elif not MIN_WALL_PX <= wall_px <= max_wall_px:
         # Trust the given scale for the morphology sizes too.
         wall_px = max(MIN_WALL_PX, min(max_wall_px, wall_thickness_m * px_per_m))
@@ -286,6 +287,9 @@ def image_to_mask(
     margin = OUTSIDE_MARGIN_WALLS * wall_px
     far_from_outside = ndi.distance_transform_edt(~outside) > margin
     free = (far_from_outside & ~wall)[inner]
+    # Slivers of page the flood did not reach (beside wall corners, between lines)
+    # are far smaller than any room.
+    free = _remove_specks(free, (MIN_ROOM_SIDE_M * px_per_m) ** 2)
     if goal is not None:
         free |= goal & far_from_outside[inner]
 
@@ -309,6 +313,7 @@ def image_to_mask(
         px_per_m=float(px_per_m),
         goal_px=goal_px,
         warnings=tuple(warnings),
+        scale_note=scale_note,
     )
 
 
