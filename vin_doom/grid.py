@@ -113,9 +113,19 @@ class NavGrid:
         distance = ndimage.distance_transform_edt(padded)[1:-1, 1:-1] * self.cell
         return np.where(self.free, distance - self.cell / 2, 0.0)
 
+    def box_clearance(self) -> np.ndarray:
+        """Chessboard distance (map units) from each cell's centre to the nearest wall edge.
+
+        Doom collides the player as an axis-aligned square, not a disc: near a
+        wall corner it needs more room diagonally than its radius.
+        """
+        padded = np.pad(self.free, 1)
+        cells = ndimage.distance_transform_cdt(padded, metric="chessboard")[1:-1, 1:-1]
+        return np.where(self.free, (cells - 0.5) * self.cell, 0.0)
+
     def reachable(self, radius: float = PLAYER_RADIUS) -> np.ndarray:
-        """Cells where the centre of a body of this radius fits (not touching walls)."""
-        return self.clearance() >= radius
+        """Cells where the centre of a square body of this half-width fits, touching no wall."""
+        return self.box_clearance() >= radius
 
 
 def resample(free: np.ndarray, px_per_cell: float) -> np.ndarray:
@@ -227,14 +237,21 @@ def _check_passable(grid: NavGrid, player_radius: float) -> None:
         )
 
 
-def geodesic_distance(reachable: np.ndarray, source: tuple[int, int], cell: float) -> np.ndarray:
+def geodesic_distance(
+    reachable: np.ndarray,
+    source: tuple[int, int],
+    cell: float,
+    *,
+    costs: np.ndarray | None = None,
+) -> np.ndarray:
     """Shortest-path length (map units, 8-connected) from ``source`` over reachable cells.
 
+    ``costs`` (per cell, default 1) weights the path, e.g. to keep it off walls.
     Unreachable cells are ``inf``.
     """
     from skimage.graph import MCP_Geometric
 
-    costs = np.where(reachable, 1.0, np.inf)
+    if costs is None:
+        costs = np.where(reachable, 1.0, np.inf)
     distance, _ = MCP_Geometric(costs).find_costs([source])
-    distance = np.where(reachable, distance * cell, np.inf)
-    return distance
+    return np.where(reachable, distance * cell, np.inf)

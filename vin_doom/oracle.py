@@ -18,8 +18,10 @@ from vin_doom.grid import PLAYER_RADIUS, NavGrid, geodesic_distance
 FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2
 #: Keep this much more than the player's radius from walls when planning.
 PLANNING_MARGIN = 6
+#: Relative cost of walking where clearance is under the planning margin.
+NEAR_WALL_COST = 4.0
 #: How many cells down the path the oracle aims.
-LOOKAHEAD_CELLS = 4
+LOOKAHEAD_CELLS = 5
 #: Heading error (degrees) under which it walks instead of turning.
 HEADING_TOLERANCE_DEG = 20.0
 
@@ -29,25 +31,44 @@ class GeodesicOracle:
 
     def __init__(self, grid: NavGrid, goal: tuple[float, float]) -> None:
         self.grid = grid
-        walkable = grid.reachable(PLAYER_RADIUS + PLANNING_MARGIN)
+        reachable = grid.reachable()
         goal_cell = grid.cell_at(*goal)
-        walkable[goal_cell] = True  # the goal cell is walkable by definition
-        self.distance = geodesic_distance(walkable | grid.reachable(), goal_cell, grid.cell)
-        self._walkable_distance = np.where(walkable, self.distance, np.inf)
+        reachable[goal_cell] = True  # the goal cell is reachable by definition
+        self.distance = geodesic_distance(reachable, goal_cell, grid.cell)
+        # Planning field: cells near walls cost more, so the path keeps to the
+        # middle of doorways, yet a doorway narrower than the margin stays usable.
+        roomy = grid.reachable(PLAYER_RADIUS + PLANNING_MARGIN)
+        costs = np.where(roomy, 1.0, np.where(reachable, NEAR_WALL_COST, np.inf))
+        self._plan = geodesic_distance(reachable, goal_cell, grid.cell, costs=costs)
+        self._reachable = reachable
 
     def waypoint(self, x: float, y: float) -> tuple[float, float]:
-        """A few cells down the steepest-descent path: close enough not to cut corners."""
+        """The farthest of the next few cells down the path that is reachable in a
+        straight line without the player's box touching a wall."""
         row, col = self.grid.cell_at(x, y)
+        path = []
         for _ in range(LOOKAHEAD_CELLS):
             r0, c0 = max(row - 1, 0), max(col - 1, 0)
-            window = self._walkable_distance[r0 : row + 2, c0 : col + 2]
-            if not np.isfinite(window).any():  # pushed off the planned corridor: any free cell
-                window = self.distance[r0 : row + 2, c0 : col + 2]
+            window = self._plan[r0 : row + 2, c0 : col + 2]
             r, c = np.unravel_index(int(np.argmin(window)), window.shape)
             if (r0 + r, c0 + c) == (row, col):
                 break
             row, col = r0 + r, c0 + c
-        return self.grid.cell_centre(row, col)
+            path.append(self.grid.cell_centre(row, col))
+        for target in reversed(path[1:]):
+            if self._clear_line((x, y), target):
+                return target
+        return path[0] if path else self.grid.cell_centre(row, col)
+
+    def _clear_line(self, start: tuple[float, float], end: tuple[float, float]) -> bool:
+        steps = max(int(math.dist(start, end) / (self.grid.cell / 2)), 1)
+        for t in np.linspace(0.0, 1.0, steps + 1):
+            cell = self.grid.cell_at(
+                start[0] + t * (end[0] - start[0]), start[1] + t * (end[1] - start[1])
+            )
+            if not self._reachable[cell]:
+                return False
+        return True
 
     def act(self, x: float, y: float, angle: float) -> int:
         tx, ty = self.waypoint(x, y)

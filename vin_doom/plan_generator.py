@@ -76,6 +76,8 @@ ENTRANCE_WIDTH_M = (0.9, 1.0)
 #: Clearance between an opening and the end of its wall segment (m): keeps the
 #: perpendicular wall (half thickness <= 0.12 m) out of the opening.
 OPENING_MARGIN_M = 0.2
+#: Interior doors keep this far (cm) from the entrance door's swing.
+ENTRANCE_SWING_MARGIN_CM = 30
 MIN_WINDOW_M = 0.6
 
 # --- drawing ---------------------------------------------------------------------
@@ -489,6 +491,33 @@ def _place_opening(
     return None
 
 
+def _opening_box(seg: _Seg, start: int, end: int, depth: int) -> Rect:
+    """(x0, y0, x1, y1) in cm of an opening plus ``depth`` into its room."""
+    inward = -seg.normal
+    lo, hi = sorted((seg.pos, seg.pos + inward * depth))
+    return (lo, start, hi, end) if seg.vertical else (start, lo, end, hi)
+
+
+def _swing_blocks(ent: _Seg, e0: int, e1: int, door: _Seg, d0: int, d1: int) -> bool:
+    """True when a door opening lies in the entrance door's swing (plus a margin):
+    the two doors would clash, and no architect draws that."""
+    swing = _opening_box(ent, e0, e1, (e1 - e0) + ENTRANCE_SWING_MARGIN_CM)
+    x0, y0, x1, y1 = swing
+    grown = (
+        x0 - ENTRANCE_SWING_MARGIN_CM,
+        y0 - ENTRANCE_SWING_MARGIN_CM,
+        x1 + ENTRANCE_SWING_MARGIN_CM,
+        y1 + ENTRANCE_SWING_MARGIN_CM,
+    )
+    if door.vertical:
+        box = (door.pos - 20, d0, door.pos + 20, d1)
+    else:
+        box = (d0, door.pos - 20, d1, door.pos + 20)
+    return not (
+        box[2] <= grown[0] or grown[2] <= box[0] or box[3] <= grown[1] or grown[3] <= box[1]
+    )
+
+
 def _layout(bedrooms: int, rng: np.random.Generator) -> _Layout:
     """One random apartment; raises `_Reject` when the draw is unusable."""
     area = rng.uniform(*AREA_RANGE_M2[bedrooms]) * 1e4
@@ -622,7 +651,9 @@ def _layout(bedrooms: int, rng: np.random.Generator) -> _Layout:
         raise _Reject
     ent_seg = cands[int(rng.integers(len(cands)))]
     ent_span = _place_opening(ent_seg, ent_w, rng)
-    if ent_span is None:
+    if ent_span is None or any(
+        _swing_blocks(ent_seg, *ent_span, s, d0, d1) for _, _, s, d0, d1, _ in doors
+    ):
         raise _Reject
 
     # Windows (some as bay windows) in the remaining exterior wall.
