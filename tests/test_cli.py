@@ -112,3 +112,53 @@ def test_inspect_bad_input_is_one_line_and_writes_nothing(tmp_path, content, rea
     assert len(errors) == 1 and errors[0].startswith(f"error: {name}: ") and reason in errors[0]
     assert not (tmp_path / "mask.png").exists()
     assert "Traceback" not in result.stderr
+
+
+def _save(image: Image.Image, path: Path) -> Path:
+    image.save(path)
+    return path
+
+
+@pytest.mark.engine
+def test_image_plans_bad_and_good_in_one_batch(tmp_path):
+    """Real image plans: a generated plan with a goal marker builds; bad images fail alone."""
+    from vin_doom.plan_generator import generate_plan
+
+    plans = tmp_path / "plans"
+    plans.mkdir()
+    plan = generate_plan(1, seed=3)
+    marked = plan.image.copy()
+    row, col = max(
+        plan.rooms, key=lambda r: (r.rect[2] - r.rect[0]) * (r.rect[3] - r.rect[1])
+    ).centre
+    marked.paste((255, 0, 0), (col - 4, row - 4, col + 5, row + 5))
+    _save(marked, plans / "marked.png")
+    outside = plan.image.copy()
+    outside.paste((255, 0, 0), (5, 5, 14, 14))  # on the page, outside the apartment
+    _save(outside, plans / "markeroutside.png")
+    _save(Image.new("RGB", (400, 300), (0, 0, 0)), plans / "allwall.png")
+    _save(Image.new("RGB", (400, 300), (255, 255, 255)), plans / "blank.png")
+    huge = Image.new("1", (9000, 5000), 1)  # 45 megapixels, a few kB as PNG
+    _save(huge, plans / "huge.png")
+    result = vin("build-wads", "plans", "--out", "wads", cwd=tmp_path)
+    assert result.returncode == 1
+    errors = error_lines(result)
+    for name, reason in [
+        ("markeroutside.png", "goal marker is outside the navigable space"),
+        ("allwall.png", "all wall"),
+        ("blank.png", "no walls found"),
+        ("huge.png", "megapixels"),
+    ]:
+        assert any(f"plans/{name}: " in e and reason in e for e in errors), (name, errors)
+    assert len(errors) == 4
+    built = sorted(p.name for p in (tmp_path / "wads").iterdir())
+    assert built == sorted(
+        ["index.json", *(f"marked{s}" for s in (".wad", ".cfg", ".json", ".png"))]
+    )
+    meta = json.loads((tmp_path / "wads" / "marked.json").read_text())
+    goal = meta["task"]["goal"]
+    # The marker's pixel, mapped through the scene's scale, is the goal (within a cell).
+    scale = meta["scale"]
+    cell = scale["cell_units"]
+    goal_col = (col - scale["origin_px"][1]) / scale["px_per_cell"]
+    assert abs(goal["x"] - goal_col * cell) <= 1.5 * cell
