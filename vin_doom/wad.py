@@ -107,30 +107,17 @@ def build_map(loops: Sequence[Loop], placement: Placement) -> MapEditor:
         special=SPECIAL_W1_EXIT_LEVEL,
     )
     gx, gy = placement.goal
-    editor.things.append(
-        Thing(x=gx, y=gy, angle=0, type=THING_TALL_RED_COLUMN, flags=THING_ALL_SKILLS)
-    )
     spawn = placement.spawn
-    editor.things.append(
-        Thing(
-            x=spawn.x,
-            y=spawn.y,
-            angle=spawn.angle,
-            type=THING_PLAYER1_START,
-            flags=THING_ALL_SKILLS,
-        )
+    editor.things.append(_thing(gx, gy, 0, THING_TALL_RED_COLUMN))
+    editor.things.append(_thing(spawn.x, spawn.y, spawn.angle, THING_PLAYER1_START))
+    editor.things.extend(
+        _thing(start.x, start.y, start.angle, THING_DEATHMATCH_START) for start in placement.starts
     )
-    for start in placement.starts:
-        editor.things.append(
-            Thing(
-                x=start.x,
-                y=start.y,
-                angle=start.angle,
-                type=THING_DEATHMATCH_START,
-                flags=THING_ALL_SKILLS,
-            )
-        )
     return editor
+
+
+def _thing(x: int, y: int, angle: int, kind: int) -> Thing:
+    return Thing(x=x, y=y, angle=angle, type=kind, flags=THING_ALL_SKILLS)
 
 
 def _add_polygon(
