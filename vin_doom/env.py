@@ -1,0 +1,304 @@
+"""The VIN navigation task as a Gymnasium environment.
+
+A thin shell over a built scene: the engine runs the scene's stock ``.cfg``;
+this class adds what the paper's task needs and the engine does not know:
+uniform random starts (teleport), success, geodesic distance, SPL, shaping,
+and observations as a ``Dict``. The `DoomGame` is started lazily on the first
+``reset`` so that each vector-env worker owns its own engine.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+import vizdoom as vzd
+from gymnasium import spaces
+
+from vin_doom.engine import Engine
+from vin_doom.grid import geodesic_distance
+from vin_doom.placement import GOAL_RADIUS, MIN_START_GOAL_DISTANCE, START_CLEARANCE
+from vin_doom.scene import Scene, load_scene
+
+#: Actions of the paper: 0 move forward, 1 turn left, 2 turn right.
+ACTIONS = ("MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT")
+OBSERVATIONS = ("rgb", "depth", "labels", "pose", "automap")
+DEFAULT_OBSERVATIONS = ("rgb", "depth", "labels", "pose")
+#: Semantic classes of the ``labels`` observation.
+LABEL_WALL, LABEL_FLOOR, LABEL_GOAL, LABEL_OTHER = 0, 1, 2, 3
+GOAL_THING = "TallRedColumn"
+RESOLUTIONS = {
+    (160, 120): vzd.ScreenResolution.RES_160X120,
+    (320, 240): vzd.ScreenResolution.RES_320X240,
+    (640, 480): vzd.ScreenResolution.RES_640X480,
+}
+#: The authors' episode: 2100 tics.
+EPISODE_TICS = 2100
+SUCCESS_REWARD = 10.0
+LIVING_REWARD_PER_TIC = -0.0001
+
+
+class VinEnv(gym.Env):
+    """Navigate to the red pillar in a VIN apartment.
+
+    Parameters
+    ----------
+    scene: a scene name (``"1bed"``, ``"4bed-07"``) or a path to its ``.cfg``.
+    frame_skip: tics per step (the action is repeated).
+    resolution: (width, height) of the buffers; 160x120 (fast) to 640x480 (paper).
+    observations: subset of ``rgb``, ``depth``, ``labels``, ``pose``, ``automap``.
+    min_start_distance: geodesic map units between a random start and the goal.
+    success_reward, living_reward: reward on arrival, and per tic elsewhere.
+    shaping: weight of the potential-based geodesic shaping term (0 = sparse).
+    max_episode_steps: truncation; default the authors' 2100 tics.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 35 // 4}
+
+    def __init__(
+        self,
+        scene: str | Path = "1bed",
+        *,
+        frame_skip: int = 4,
+        resolution: tuple[int, int] = (160, 120),
+        observations: Sequence[str] = DEFAULT_OBSERVATIONS,
+        min_start_distance: float = MIN_START_GOAL_DISTANCE,
+        success_reward: float = SUCCESS_REWARD,
+        living_reward: float = LIVING_REWARD_PER_TIC,
+        shaping: float = 0.0,
+        shaping_gamma: float = 0.99,
+        max_episode_steps: int | None = None,
+        render_mode: str | None = None,
+        wads_dir: Path | None = None,
+    ) -> None:
+        unknown = set(observations) - set(OBSERVATIONS)
+        if unknown or not observations:
+            raise ValueError(f"observations must be a non-empty subset of {OBSERVATIONS}")
+        if tuple(resolution) not in RESOLUTIONS:
+            raise ValueError(f"resolution must be one of {sorted(RESOLUTIONS)}")
+        if frame_skip < 1:
+            raise ValueError("frame_skip must be >= 1")
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
+        self.scene: Scene = load_scene(scene, wads_dir=wads_dir)
+        self.frame_skip = frame_skip
+        self.resolution = tuple(resolution)
+        self.observation_keys = tuple(observations)
+        self.success_reward = success_reward
+        self.living_reward = living_reward
+        self.shaping = shaping
+        self.shaping_gamma = shaping_gamma
+        self.max_episode_steps = max_episode_steps or math.ceil(EPISODE_TICS / frame_skip)
+        self.render_mode = render_mode
+
+        grid = self.scene.info.grid
+        self._grid = grid
+        self._goal = self.scene.info.placement.goal
+        reachable = grid.reachable()
+        goal_cell = grid.cell_at(*self._goal)
+        reachable[goal_cell] = True
+        self._distance = geodesic_distance(reachable, goal_cell, grid.cell)
+        starts = (grid.box_clearance() >= START_CLEARANCE) & (self._distance >= min_start_distance)
+        self._start_cells = np.argwhere(starts & np.isfinite(self._distance))
+        if len(self._start_cells) == 0:
+            raise ValueError(f"no start cell {min_start_distance} units from the goal")
+
+        width, height = self.resolution
+        self.action_space = spaces.Discrete(len(ACTIONS))
+        extent = float(max(grid.shape) * grid.cell)
+        all_spaces = {
+            "rgb": spaces.Box(0, 255, (height, width, 3), np.uint8),
+            "depth": spaces.Box(0, 255, (height, width), np.uint8),
+            "labels": spaces.Box(0, LABEL_OTHER, (height, width), np.uint8),
+            "pose": spaces.Box(
+                np.array([0.0, 0.0, 0.0], np.float32),
+                np.array([extent, extent, 2 * math.pi], np.float32),
+                dtype=np.float32,
+            ),
+            "automap": spaces.Box(0, 255, (height, width, 3), np.uint8),
+        }
+        self.observation_space = spaces.Dict({k: all_spaces[k] for k in self.observation_keys})
+        self._engine: Engine | None = None
+        self._buttons = np.eye(len(ACTIONS), dtype=np.int32).tolist()
+        self._last_obs: dict[str, np.ndarray] | None = None
+        self._reset_episode_stats()
+
+    # -- engine ---------------------------------------------------------------
+
+    def _configure(self, game: vzd.DoomGame) -> None:
+        game.set_screen_resolution(RESOLUTIONS[self.resolution])
+        game.set_screen_format(vzd.ScreenFormat.RGB24)
+        game.set_depth_buffer_enabled("depth" in self.observation_keys)
+        game.set_labels_buffer_enabled(True)  # success is cross-checked with it
+        game.set_automap_buffer_enabled("automap" in self.observation_keys)
+        if "automap" in self.observation_keys:
+            game.set_automap_mode(vzd.AutomapMode.OBJECTS)
+            game.set_automap_rotate(False)
+        game.set_available_game_variables(
+            [vzd.GameVariable.POSITION_X, vzd.GameVariable.POSITION_Y, vzd.GameVariable.ANGLE]
+        )
+        game.set_episode_timeout(0)  # the env truncates, in agent steps
+        game.add_game_args("+sv_cheats 1")  # allows `warp`, the teleport to the start
+
+    def _start_engine(self) -> Engine:
+        if self._engine is None:
+            self._engine = Engine(self.scene.config, configure=self._configure)
+        return self._engine
+
+    # -- gymnasium API ----------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        game = self._start_engine().game
+        game.set_seed(int(self.np_random.integers(0, 2**31 - 1)))
+        game.new_episode()  # deathmatch spawn: a random one of the map's start headings
+        row, col = self._start_cells[self.np_random.integers(len(self._start_cells))]
+        x, y = self._grid.cell_centre(row, col)
+        jitter = self._grid.cell / 2 - 1
+        x += float(self.np_random.uniform(-jitter, jitter))
+        y += float(self.np_random.uniform(-jitter, jitter))
+        game.send_game_command(f"warp {x:.1f} {y:.1f}")
+        game.advance_action(1)
+        self._reset_episode_stats()
+        state = game.get_state()
+        obs = self._observe(state)
+        px, py = self._pose[:2]
+        self._start_distance = self._geodesic(px, py)
+        self._path = [(px, py)]
+        return obs, self._info(terminal=False)
+
+    def step(self, action):
+        if not self.action_space.contains(action):
+            raise ValueError(
+                f"invalid action {action!r}; expected 0 (forward), 1 (left), 2 (right)"
+            )
+        game = self._start_engine().game
+        if self._pose is None:
+            raise RuntimeError("call reset() before step()")
+        previous = self._geodesic(*self._pose[:2])
+        game.make_action(self._buttons[int(action)], self.frame_skip)
+        self._steps += 1
+        finished = game.is_episode_finished()
+        reward = self.living_reward * self.frame_skip
+        if finished:
+            # The map's exit ring around the goal ended the map: arrival.
+            self._success = True
+            reward += self.success_reward
+            obs = self._terminal_observation()
+            now = 0.0
+            self._add_path_point(*self._ring_point(*self._path[-1]))
+        else:
+            obs = self._observe(game.get_state())
+            now = self._geodesic(*self._pose[:2])
+            self._add_path_point(*self._pose[:2])
+        if self.shaping:
+            potential = -self.shaping * np.array([previous, now]) / (GOAL_RADIUS * 2)
+            reward += self.shaping_gamma * potential[1] - potential[0]
+        terminated = finished
+        truncated = not finished and self._steps >= self.max_episode_steps
+        return obs, float(reward), terminated, truncated, self._info(terminated or truncated)
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        from vin_doom.render import render_frame
+
+        view = self._last_obs["rgb"] if self._last_obs and "rgb" in self._last_obs else None
+        return render_frame(self, view)
+
+    def close(self) -> None:
+        if self._engine is not None:
+            self._engine.close()
+            self._engine = None
+
+    # -- internals --------------------------------------------------------------
+
+    def _reset_episode_stats(self) -> None:
+        self._steps = 0
+        self._success = False
+        self._path_length = 0.0
+        self._pose: np.ndarray | None = None
+        self._path: list[tuple[float, float]] = []
+        self._start_distance = float("nan")
+
+    def _geodesic(self, x: float, y: float) -> float:
+        row, col = self._grid.cell_at(x, y)
+        inside = 0 <= row < self._grid.shape[0] and 0 <= col < self._grid.shape[1]
+        return float(self._distance[row, col]) if inside else float("inf")
+
+    def _ring_point(self, x: float, y: float) -> tuple[float, float]:
+        """Where the walk from (x, y) towards the goal meets the success ring."""
+        gx, gy = self._goal
+        distance = math.dist((x, y), (gx, gy))
+        if distance <= GOAL_RADIUS:
+            return (x, y)
+        scale = GOAL_RADIUS / distance
+        return (gx + (x - gx) * scale, gy + (y - gy) * scale)
+
+    def _add_path_point(self, x: float, y: float) -> None:
+        if self._path:
+            self._path_length += math.dist(self._path[-1], (x, y))
+        self._path.append((x, y))
+
+    def _observe(self, state: vzd.GameState) -> dict[str, np.ndarray]:
+        x, y, angle = state.game_variables[:3]
+        self._pose = np.array([x, y, math.radians(angle % 360.0)], np.float32)
+        obs: dict[str, np.ndarray] = {}
+        if "rgb" in self.observation_keys:
+            obs["rgb"] = np.ascontiguousarray(state.screen_buffer)
+        if "depth" in self.observation_keys:
+            obs["depth"] = np.ascontiguousarray(state.depth_buffer)
+        if "labels" in self.observation_keys:
+            obs["labels"] = self._semantic_labels(state)
+        if "pose" in self.observation_keys:
+            obs["pose"] = self._pose.copy()
+        if "automap" in self.observation_keys:
+            obs["automap"] = np.ascontiguousarray(state.automap_buffer)
+        self._last_obs = obs
+        return obs
+
+    @staticmethod
+    def _semantic_labels(state: vzd.GameState) -> np.ndarray:
+        """ViZDoom's labels buffer as classes: 0 wall, 1 floor/ceiling, 2 goal, 3 other."""
+        raw = state.labels_buffer
+        semantic = np.where(raw <= LABEL_FLOOR, raw, LABEL_OTHER).astype(np.uint8)
+        for label in state.labels:
+            if label.object_name == GOAL_THING:
+                semantic[raw == label.value] = LABEL_GOAL
+        return semantic
+
+    def _terminal_observation(self) -> dict[str, np.ndarray]:
+        """The episode is over (the engine has no state): zeros, the pose at the goal."""
+        obs = {
+            k: np.zeros(self.observation_space[k].shape, self.observation_space[k].dtype)
+            for k in self.observation_keys
+        }
+        if "pose" in obs:
+            obs["pose"] = self._pose.copy()
+        return obs
+
+    def _info(self, terminal: bool) -> dict[str, Any]:
+        x, y = self._path[-1] if self._path else (float(self._pose[0]), float(self._pose[1]))
+        info = {
+            "distance_to_goal": 0.0 if self._success else self._geodesic(x, y),
+            "success": self._success,
+            "path_length": self._path_length,
+            "start_distance": self._start_distance,
+            "steps": self._steps,
+            "tics": self._steps * self.frame_skip,
+        }
+        if terminal:
+            shortest = self._start_distance - GOAL_RADIUS  # to the success ring, not the centre
+            info["spl"] = spl(self._success, shortest, self._path_length)
+        return info
+
+
+def spl(success: bool, shortest: float, travelled: float) -> float:
+    """Success weighted by path length (Anderson et al. 2018): S * l / max(p, l)."""
+    if not success or not shortest > 0:
+        return 0.0
+    return float(shortest / max(travelled, shortest))
