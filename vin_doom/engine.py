@@ -6,6 +6,11 @@ at a private scratch folder and runs ``init()`` from inside it, then removes
 the folder on `close`. ``init()`` is serialised: changing directory is
 process-wide, and many engines starting at once is also where ViZDoom is most
 fragile.
+
+A ViZDoom process whose Python parent died ignores SIGTERM and lingers. On
+Linux the engine binary is started through a tiny launcher that asks the kernel
+to SIGKILL it when its parent goes away (``PR_SET_PDEATHSIG``), then execs the
+real binary. The parent is the thread that called ``init()``.
 """
 
 from __future__ import annotations
@@ -13,6 +18,8 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
+import signal
+import sys
 import tempfile
 import threading
 from collections.abc import Callable, Iterator
@@ -21,6 +28,57 @@ from pathlib import Path
 import vizdoom as vzd
 
 _INIT_LOCK = threading.Lock()
+_PR_SET_PDEATHSIG = 1
+_LAUNCHER = """#!{python}
+import ctypes, os, signal, sys
+ctypes.CDLL(None, use_errno=True).prctl({option}, signal.SIGKILL)
+if os.getppid() != {parent}:
+    sys.exit(1)  # the parent died before the signal was armed
+os.execv({binary!r}, [{binary!r}, *sys.argv[1:]])
+"""
+
+
+def _is_running_child(pid: int) -> bool:
+    """True while ``pid`` is a live (not zombie) child of this process: never signal
+    a PID the kernel may have handed to someone else."""
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            fields = stat.read().rsplit(") ", 1)[1].split()
+    except (OSError, IndexError):
+        return False
+    return fields[0] not in "ZX" and int(fields[1]) == os.getpid()
+
+
+class EngineCrashedError(RuntimeError):
+    """The ViZDoom process exited or stopped answering."""
+
+
+def _write_launcher(folder: str) -> str | None:
+    """An executable that starts the real ViZDoom binary with a parent-death signal."""
+    if not sys.platform.startswith("linux"):
+        return None
+    binary = os.path.join(os.path.dirname(vzd.__file__), "vizdoom")
+    if not os.access(binary, os.X_OK):
+        return None
+    path = os.path.join(folder, "vizdoom-launcher")
+    with open(path, "w") as launcher:
+        launcher.write(
+            _LAUNCHER.format(
+                python=sys.executable, option=_PR_SET_PDEATHSIG, parent=os.getpid(), binary=binary
+            )
+        )
+    os.chmod(path, 0o700)
+    return path
+
+
+def _child_pids() -> set[int]:
+    """PIDs of this process's children (Linux /proc), for finding the engine's."""
+    children: set[int] = set()
+    with contextlib.suppress(OSError):
+        for task in os.listdir(f"/proc/{os.getpid()}/task"):
+            with open(f"/proc/{os.getpid()}/task/{task}/children") as listing:
+                children.update(int(pid) for pid in listing.read().split())
+    return children
 
 
 @contextlib.contextmanager
@@ -53,22 +111,43 @@ class Engine:
             game.load_config(str(Path(config).resolve()))
             game.set_doom_config_path(os.path.join(self._scratch, "_vizdoom.ini"))
             game.set_window_visible(False)
+            launcher = _write_launcher(self._scratch)
+            if launcher is not None:
+                game.set_vizdoom_path(launcher)
             if configure is not None:
                 configure(game)
             if seed is not None:
                 game.set_seed(seed)
             with _INIT_LOCK, _working_directory(self._scratch):
+                before = _child_pids()
                 game.init()
+                started = _child_pids() - before
+            self.pid: int | None = min(started) if len(started) == 1 else None
         except BaseException:
             shutil.rmtree(self._scratch, ignore_errors=True)
             raise
         self.game = game
 
+    def alive(self) -> bool:
+        """Whether the engine process still exists (False once closed)."""
+        if getattr(self, "game", None) is None:
+            return False
+        if self.pid is None:
+            return self.game.is_running()
+        return _is_running_child(self.pid)
+
     def close(self) -> None:
         game = getattr(self, "game", None)
         if game is not None:
-            game.close()
+            with contextlib.suppress(Exception):  # a crashed engine may not close cleanly
+                game.close()
             self.game = None
+        pid = getattr(self, "pid", None)
+        if pid is not None and _is_running_child(pid):
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)  # it ignores SIGTERM; make sure it is gone
+            with contextlib.suppress(ChildProcessError, OSError):
+                os.waitpid(pid, os.WNOHANG)
         shutil.rmtree(self._scratch, ignore_errors=True)
 
     def __enter__(self) -> Engine:

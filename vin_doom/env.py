@@ -19,7 +19,7 @@ import numpy as np
 import vizdoom as vzd
 from gymnasium import spaces
 
-from vin_doom.engine import Engine
+from vin_doom.engine import Engine, EngineCrashedError
 from vin_doom.grid import geodesic_distance
 from vin_doom.placement import GOAL_RADIUS, MIN_START_GOAL_DISTANCE, START_CLEARANCE
 from vin_doom.scene import Scene, load_scene
@@ -145,27 +145,52 @@ class VinEnv(gym.Env):
         game.add_game_args("+sv_cheats 1")  # allows `warp`, the teleport to the start
 
     def _start_engine(self) -> Engine:
+        if self._engine is not None and not self._engine.alive():
+            self._engine.close()  # crashed or killed: start a fresh one
+            self._engine = None
         if self._engine is None:
             self._engine = Engine(self.scene.config, configure=self._configure)
         return self._engine
+
+    def _engine_call(self, call):
+        """Run an engine call; a dead engine becomes one clear error, not a hang."""
+        try:
+            return call(self._engine.game)
+        except (
+            vzd.ViZDoomUnexpectedExitException,
+            vzd.ViZDoomIsNotRunningException,
+            vzd.ViZDoomErrorException,
+        ) as error:
+            pid = self._engine.pid
+            self._engine.close()
+            self._engine = None
+            self._pose = None
+            raise EngineCrashedError(
+                f"the ViZDoom engine (pid {pid}) exited during the episode ({error}); "
+                "reset() starts a new one"
+            ) from None
 
     # -- gymnasium API ----------------------------------------------------------
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        game = self._start_engine().game
-        game.set_seed(int(self.np_random.integers(0, 2**31 - 1)))
-        game.new_episode()  # deathmatch spawn: a random one of the map's start headings
+        self._start_engine()
+        engine_seed = int(self.np_random.integers(0, 2**31 - 1))
         row, col = self._start_cells[self.np_random.integers(len(self._start_cells))]
         x, y = self._grid.cell_centre(row, col)
         jitter = self._grid.cell / 2 - 1
         x += float(self.np_random.uniform(-jitter, jitter))
         y += float(self.np_random.uniform(-jitter, jitter))
-        game.send_game_command(f"warp {x:.1f} {y:.1f}")
-        game.advance_action(1)
+
+        def start_episode(game: vzd.DoomGame) -> vzd.GameState:
+            game.set_seed(engine_seed)
+            game.new_episode()  # deathmatch spawn: a random one of the map's start headings
+            game.send_game_command(f"warp {x:.1f} {y:.1f}")
+            game.advance_action(1)
+            return game.get_state()
+
         self._reset_episode_stats()
-        state = game.get_state()
-        obs = self._observe(state)
+        obs = self._observe(self._engine_call(start_episode))
         px, py = self._pose[:2]
         self._start_distance = self._geodesic(px, py)
         self._path = [(px, py)]
@@ -176,13 +201,18 @@ class VinEnv(gym.Env):
             raise ValueError(
                 f"invalid action {action!r}; expected 0 (forward), 1 (left), 2 (right)"
             )
-        game = self._start_engine().game
-        if self._pose is None:
+        if self._engine is None or self._pose is None:
             raise RuntimeError("call reset() before step()")
         previous = self._geodesic(*self._pose[:2])
-        game.make_action(self._buttons[int(action)], self.frame_skip)
+        buttons = self._buttons[int(action)]
+
+        def act(game: vzd.DoomGame) -> tuple[bool, vzd.GameState | None]:
+            game.make_action(buttons, self.frame_skip)
+            finished = game.is_episode_finished()
+            return finished, None if finished else game.get_state()
+
+        finished, state = self._engine_call(act)
         self._steps += 1
-        finished = game.is_episode_finished()
         reward = self.living_reward * self.frame_skip
         if finished:
             # The map's exit ring around the goal ended the map: arrival.
@@ -192,7 +222,7 @@ class VinEnv(gym.Env):
             now = 0.0
             self._add_path_point(*self._ring_point(*self._path[-1]))
         else:
-            obs = self._observe(game.get_state())
+            obs = self._observe(state)
             now = self._geodesic(*self._pose[:2])
             self._add_path_point(*self._pose[:2])
         if self.shaping:
