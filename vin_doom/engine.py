@@ -16,12 +16,16 @@ real binary. The parent is the thread that called ``init()``.
 from __future__ import annotations
 
 import contextlib
+import json
 import os
+import shlex
 import shutil
 import signal
+import subprocess
 import sys
 import tempfile
 import threading
+import warnings
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -29,13 +33,20 @@ import vizdoom as vzd
 
 _INIT_LOCK = threading.Lock()
 _PR_SET_PDEATHSIG = 1
-_LAUNCHER = """#!{python}
-import ctypes, os, signal, sys
-ctypes.CDLL(None, use_errno=True).prctl({option}, signal.SIGKILL)
-if os.getppid() != {parent}:
-    sys.exit(1)  # the parent died before the signal was armed
-os.execv({binary!r}, [{binary!r}, *sys.argv[1:]])
+_LAUNCHER_CHECK = "--vin-doom-launcher-check"
+_LAUNCHER_OK: bool | None = None  # the dry run's result, once per process
+#: The launcher: a shell script (no shebang length limit on the Python path) that
+#: runs Python to arm the parent-death signal, which survives the final exec.
+_LAUNCHER = """#!/bin/sh
+exec {python} -S -c {code} "$@"
 """
+_LAUNCHER_CODE = (
+    "import ctypes, os, signal, sys; "
+    "ctypes.CDLL(None).prctl({option}, signal.SIGKILL); "
+    "os.getppid() == {parent} or sys.exit(1); "
+    "sys.argv[1:] == [{check}] and sys.exit(0); "
+    "os.execv({binary}, [{binary}, *sys.argv[1:]])"
+)
 
 
 def _is_running_child(pid: int) -> bool:
@@ -61,14 +72,35 @@ def _write_launcher(folder: str) -> str | None:
     if not os.access(binary, os.X_OK):
         return None
     path = os.path.join(folder, "vizdoom-launcher")
+    code = _LAUNCHER_CODE.format(
+        option=_PR_SET_PDEATHSIG,
+        parent=os.getpid(),
+        binary=json.dumps(binary),
+        check=json.dumps(_LAUNCHER_CHECK),
+    )
     with open(path, "w") as launcher:
-        launcher.write(
-            _LAUNCHER.format(
-                python=sys.executable, option=_PR_SET_PDEATHSIG, parent=os.getpid(), binary=binary
-            )
-        )
+        launcher.write(_LAUNCHER.format(python=shlex.quote(sys.executable), code=shlex.quote(code)))
     os.chmod(path, 0o700)
-    return path
+    return path if _launcher_works(path) else None
+
+
+def _launcher_works(path: str) -> bool:
+    """Dry-run the launcher: ViZDoom crashes its caller if the binary it starts fails."""
+    global _LAUNCHER_OK
+    if _LAUNCHER_OK is None:
+        try:
+            result = subprocess.run([path, _LAUNCHER_CHECK], capture_output=True, timeout=30)
+            _LAUNCHER_OK = result.returncode == 0
+        except (OSError, subprocess.SubprocessError):
+            _LAUNCHER_OK = False
+        if not _LAUNCHER_OK:
+            warnings.warn(
+                "vin_doom: cannot arm the engine's parent-death signal; a killed Python "
+                "process may leave its ViZDoom process behind",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+    return _LAUNCHER_OK
 
 
 def _child_pids() -> set[int]:
