@@ -10,6 +10,8 @@ and observations as a ``Dict``. The `DoomGame` is started lazily on the first
 from __future__ import annotations
 
 import math
+import shutil
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, ClassVar
@@ -20,9 +22,12 @@ import vizdoom as vzd
 from gymnasium import spaces
 
 from vin_doom.engine import Engine, EngineCrashedError
+from vin_doom.geometry import wall_loops
 from vin_doom.grid import geodesic_distance
 from vin_doom.placement import GOAL_RADIUS, MIN_START_GOAL_DISTANCE, START_CLEARANCE
+from vin_doom.scenario import config_text
 from vin_doom.scene import Scene, load_scene
+from vin_doom.wad import write_wad
 
 #: Actions of the paper: 0 move forward, 1 turn left, 2 turn right.
 ACTIONS = ("MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT")
@@ -36,6 +41,14 @@ RESOLUTIONS = {
     (320, 240): vzd.ScreenResolution.RES_320X240,
     (640, 480): vzd.ScreenResolution.RES_640X480,
 }
+#: ``paper``: the goal fixed per scene, random start, the episode ends on arrival.
+#: ``authors``: the released task: random goal each episode, +reward and a teleport
+#: to a new random start on each arrival, the episode runs to its timeout.
+TASKS = ("paper", "authors")
+#: Clearance of a run-time goal: room for the pillar and for the player behind it.
+AUTHORS_GOAL_CLEARANCE = 64
+#: ZDoom's summon puts the new actor this far in front of the player (measured).
+SUMMON_DISTANCE = 48
 #: The authors' episode: 2100 tics.
 EPISODE_TICS = 2100
 SUCCESS_REWARD = 10.0
@@ -48,6 +61,7 @@ class VinEnv(gym.Env):
     Parameters
     ----------
     scene: a scene name (``"1bed"``, ``"4bed-07"``) or a path to its ``.cfg``.
+    task: ``"paper"`` (default) or ``"authors"``, see `TASKS`.
     frame_skip: tics per step (the action is repeated).
     resolution: (width, height) of the buffers; 160x120 (fast) to 640x480 (paper).
     observations: subset of ``rgb``, ``depth``, ``labels``, ``pose``, ``automap``.
@@ -63,6 +77,7 @@ class VinEnv(gym.Env):
         self,
         scene: str | Path = "1bed",
         *,
+        task: str = "paper",
         frame_skip: int = 4,
         resolution: tuple[int, int] = (160, 120),
         observations: Sequence[str] = DEFAULT_OBSERVATIONS,
@@ -82,9 +97,13 @@ class VinEnv(gym.Env):
             raise ValueError(f"resolution must be one of {sorted(RESOLUTIONS)}")
         if frame_skip < 1:
             raise ValueError("frame_skip must be >= 1")
+        if task not in TASKS:
+            raise ValueError(f"task must be one of {TASKS}")
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
         self.scene: Scene = load_scene(scene, wads_dir=wads_dir)
+        self.task = task
+        self.min_start_distance = min_start_distance
         self.frame_skip = frame_skip
         self.resolution = tuple(resolution)
         self.observation_keys = tuple(observations)
@@ -97,15 +116,10 @@ class VinEnv(gym.Env):
 
         grid = self.scene.info.grid
         self._grid = grid
-        self._goal = self.scene.info.placement.goal
-        reachable = grid.reachable()
-        goal_cell = grid.cell_at(*self._goal)
-        reachable[goal_cell] = True
-        self._distance = geodesic_distance(reachable, goal_cell, grid.cell)
-        starts = (grid.box_clearance() >= START_CLEARANCE) & (self._distance >= min_start_distance)
-        self._start_cells = np.argwhere(starts & np.isfinite(self._distance))
-        if len(self._start_cells) == 0:
-            raise ValueError(f"no start cell {min_start_distance} units from the goal")
+        self._start_room = grid.box_clearance() >= START_CLEARANCE
+        self._set_goal(self.scene.info.placement.goal)
+        if task == "authors":
+            self._goal_cells = np.argwhere(grid.box_clearance() >= AUTHORS_GOAL_CLEARANCE)
 
         width, height = self.resolution
         self.action_space = spaces.Discrete(len(ACTIONS))
@@ -123,6 +137,7 @@ class VinEnv(gym.Env):
         }
         self.observation_space = spaces.Dict({k: all_spaces[k] for k in self.observation_keys})
         self._engine: Engine | None = None
+        self._variant_dir: str | None = None
         self._buttons = np.eye(len(ACTIONS), dtype=np.int32).tolist()
         self._last_obs: dict[str, np.ndarray] | None = None
         self._reset_episode_stats()
@@ -142,6 +157,7 @@ class VinEnv(gym.Env):
             [vzd.GameVariable.POSITION_X, vzd.GameVariable.POSITION_Y, vzd.GameVariable.ANGLE]
         )
         game.set_episode_timeout(0)  # the env truncates, in agent steps
+        game.set_objects_info_enabled(self.task == "authors")
         game.add_game_args("+sv_cheats 1")  # allows `warp`, the teleport to the start
 
     def _start_engine(self) -> Engine:
@@ -149,8 +165,59 @@ class VinEnv(gym.Env):
             self._engine.close()  # crashed or killed: start a fresh one
             self._engine = None
         if self._engine is None:
-            self._engine = Engine(self.scene.config, configure=self._configure)
+            config = self.scene.config if self.task == "paper" else self._goalless_config()
+            self._engine = Engine(config, configure=self._configure)
         return self._engine
+
+    def _goalless_config(self) -> Path:
+        """The scene without its pillar and exit ring, for goals placed at run time."""
+        if self._variant_dir is None:
+            self._variant_dir = tempfile.mkdtemp(prefix="vin-doom-authors-")
+        folder = Path(self._variant_dir)
+        config = folder / f"{self.scene.name}.cfg"
+        if not config.exists():
+            loops = wall_loops(self._grid.free, self._grid.cell)
+            write_wad(loops, self.scene.info.placement, config.with_suffix(".wad"), with_goal=False)
+            config.write_text(config_text(self.scene.name, f"{self.scene.name}.wad"))
+        return config
+
+    def _set_goal(self, goal: tuple[float, float]) -> None:
+        """Goal position, its distance field, and the start cells far enough from it."""
+        self._goal = goal
+        reachable = self._grid.reachable()
+        goal_cell = self._grid.cell_at(*goal)
+        reachable[goal_cell] = True
+        self._distance = geodesic_distance(reachable, goal_cell, self._grid.cell)
+        far = self._start_room & (self._distance >= self.min_start_distance)
+        self._start_cells = np.argwhere(far & np.isfinite(self._distance))
+        if len(self._start_cells) == 0:
+            raise ValueError(f"no start cell {self.min_start_distance} units from the goal")
+
+    def _random_start(self) -> tuple[float, float]:
+        row, col = self._start_cells[self.np_random.integers(len(self._start_cells))]
+        x, y = self._grid.cell_centre(row, col)
+        jitter = self._grid.cell / 2 - 1
+        x += float(self.np_random.uniform(-jitter, jitter))
+        y += float(self.np_random.uniform(-jitter, jitter))
+        return x, y
+
+    def _place_goal(self, game: vzd.DoomGame) -> tuple[float, float]:
+        """Summon the pillar at a random roomy cell: ZDoom's summon spawns it a fixed
+        distance in front of the player, so stand behind the spot first; the pillar's
+        true position is then read back from the engine."""
+        row, col = self._goal_cells[self.np_random.integers(len(self._goal_cells))]
+        gx, gy = self._grid.cell_centre(row, col)
+        angle = math.radians(game.get_state().game_variables[2])
+        behind_x = gx - SUMMON_DISTANCE * math.cos(angle)
+        behind_y = gy - SUMMON_DISTANCE * math.sin(angle)
+        game.send_game_command(f"warp {behind_x:.1f} {behind_y:.1f}")
+        game.advance_action(1)
+        game.send_game_command(f"summon {GOAL_THING}")
+        game.advance_action(1)
+        pillars = [o for o in game.get_state().objects if o.name == GOAL_THING]
+        if not pillars:
+            raise RuntimeError("summoning the goal pillar failed")
+        return (float(pillars[0].position_x), float(pillars[0].position_y))
 
     def _engine_call(self, call):
         """Run an engine call; a dead engine becomes one clear error, not a hang."""
@@ -176,15 +243,13 @@ class VinEnv(gym.Env):
         super().reset(seed=seed)
         self._start_engine()
         engine_seed = int(self.np_random.integers(0, 2**31 - 1))
-        row, col = self._start_cells[self.np_random.integers(len(self._start_cells))]
-        x, y = self._grid.cell_centre(row, col)
-        jitter = self._grid.cell / 2 - 1
-        x += float(self.np_random.uniform(-jitter, jitter))
-        y += float(self.np_random.uniform(-jitter, jitter))
 
         def start_episode(game: vzd.DoomGame) -> vzd.GameState:
             game.set_seed(engine_seed)
             game.new_episode()  # deathmatch spawn: a random one of the map's start headings
+            if self.task == "authors":
+                self._set_goal(self._place_goal(game))
+            x, y = self._random_start()
             game.send_game_command(f"warp {x:.1f} {y:.1f}")
             game.advance_action(1)
             return game.get_state()
@@ -225,12 +290,25 @@ class VinEnv(gym.Env):
             obs = self._observe(state)
             now = self._geodesic(*self._pose[:2])
             self._add_path_point(*self._pose[:2])
+            if self.task == "authors" and math.dist(self._pose[:2], self._goal) < GOAL_RADIUS:
+                # The authors' task: +reward, teleport to a new start, carry on.
+                reward += self.success_reward
+                self._arrivals += 1
+                obs = self._observe(self._engine_call(self._teleport))
+                now = self._geodesic(*self._pose[:2])
+                self._path.append(tuple(self._pose[:2]))
         if self.shaping:
             potential = -self.shaping * np.array([previous, now]) / (GOAL_RADIUS * 2)
             reward += self.shaping_gamma * potential[1] - potential[0]
         terminated = finished
         truncated = not finished and self._steps >= self.max_episode_steps
         return obs, float(reward), terminated, truncated, self._info(terminated or truncated)
+
+    def _teleport(self, game: vzd.DoomGame) -> vzd.GameState:
+        x, y = self._random_start()
+        game.send_game_command(f"warp {x:.1f} {y:.1f}")
+        game.advance_action(1)
+        return game.get_state()
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -244,11 +322,15 @@ class VinEnv(gym.Env):
         if self._engine is not None:
             self._engine.close()
             self._engine = None
+        if self._variant_dir is not None:
+            shutil.rmtree(self._variant_dir, ignore_errors=True)
+            self._variant_dir = None
 
     # -- internals --------------------------------------------------------------
 
     def _reset_episode_stats(self) -> None:
         self._steps = 0
+        self._arrivals = 0
         self._success = False
         self._path_length = 0.0
         self._pose: np.ndarray | None = None
@@ -315,13 +397,14 @@ class VinEnv(gym.Env):
         x, y = self._path[-1] if self._path else (float(self._pose[0]), float(self._pose[1]))
         info = {
             "distance_to_goal": 0.0 if self._success else self._geodesic(x, y),
-            "success": self._success,
+            "success": self._success or self._arrivals > 0,
             "path_length": self._path_length,
             "start_distance": self._start_distance,
             "steps": self._steps,
+            "arrivals": self._arrivals,
             "tics": self._steps * self.frame_skip,
         }
-        if terminal:
+        if terminal and self.task == "paper":  # SPL has no meaning for several goals
             shortest = self._start_distance - GOAL_RADIUS  # to the success ring, not the centre
             info["spl"] = spl(self._success, shortest, self._path_length)
         return info

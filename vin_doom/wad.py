@@ -86,8 +86,12 @@ def exit_ring(goal: tuple[int, int], radius: float = GOAL_RADIUS) -> list[tuple[
     ]
 
 
-def build_map(loops: Sequence[Loop], placement: Placement) -> MapEditor:
-    """The map as omgifol records (vertexes, sidedefs, linedefs, sectors, things)."""
+def build_map(loops: Sequence[Loop], placement: Placement, *, with_goal: bool = True) -> MapEditor:
+    """The map as omgifol records (vertexes, sidedefs, linedefs, sectors, things).
+
+    ``with_goal=False`` leaves out the pillar and its exit ring, for tasks that
+    place the goal at run time (the authors' random-goal preset).
+    """
     editor = MapEditor()
     editor.sectors.append(
         Sector(
@@ -100,15 +104,15 @@ def build_map(loops: Sequence[Loop], placement: Placement) -> MapEditor:
     )
     for loop in loops:
         _add_polygon(editor, loop, flags=LINE_IMPASSABLE, texture=WALL_TEXTURE)
-    _add_polygon(
-        editor,
-        exit_ring(placement.goal),
-        flags=LINE_TWO_SIDED | LINE_NOT_ON_AUTOMAP,
-        special=SPECIAL_W1_EXIT_LEVEL,
-    )
-    gx, gy = placement.goal
+    if with_goal:
+        _add_polygon(
+            editor,
+            exit_ring(placement.goal),
+            flags=LINE_TWO_SIDED | LINE_NOT_ON_AUTOMAP,
+            special=SPECIAL_W1_EXIT_LEVEL,
+        )
+        editor.things.append(_thing(*placement.goal, 0, THING_TALL_RED_COLUMN))
     spawn = placement.spawn
-    editor.things.append(_thing(gx, gy, 0, THING_TALL_RED_COLUMN))
     editor.things.append(_thing(spawn.x, spawn.y, spawn.angle, THING_PLAYER1_START))
     editor.things.extend(
         _thing(start.x, start.y, start.angle, THING_DEATHMATCH_START) for start in placement.starts
@@ -152,10 +156,12 @@ def _add_side(editor: MapEditor, middle_texture: str) -> int:
     return len(editor.sidedefs) - 1
 
 
-def write_wad(loops: Sequence[Loop], placement: Placement, path: Path) -> None:
+def write_wad(
+    loops: Sequence[Loop], placement: Placement, path: Path, *, with_goal: bool = True
+) -> None:
     """Write the PWAD atomically: a reader never sees a half-written file."""
     wad = omg.WAD()
-    wad.maps[MAP_NAME] = build_map(loops, placement).to_lumps()
+    wad.maps[MAP_NAME] = build_map(loops, placement, with_goal=with_goal).to_lumps()
     wad.flats[FLAT_NAME] = omg.Lump(earth_flat())
     with atomic_path(path) as temporary:
         wad.to_file(str(temporary))
