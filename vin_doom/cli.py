@@ -122,6 +122,45 @@ def inspect(
         typer.echo(line)
 
 
+@app.command()
+def play(
+    scene: Annotated[str, typer.Option(help="Scene name (1bed, 4bed-07) or a .cfg path.")] = "1bed",
+    agent: Annotated[str, typer.Option(help="Who plays: random or oracle.")] = "random",
+    episodes: Annotated[int, typer.Option(help="Episodes to record.", min=1)] = 1,
+    seed: Annotated[int, typer.Option(help="Seed of the first episode (then +1 each).")] = 0,
+    out: Annotated[Path, typer.Option(help="Animation to write (.gif, or .mp4).")] = Path(
+        "episode.gif"
+    ),
+    fps: Annotated[float, typer.Option(help="Frames per second of the animation.", min=1)] = 12,
+) -> None:
+    """Record AGENT's episodes in SCENE (first-person view beside the map) to an animation."""
+    from rich.markup import escape
+
+    from vin_doom.env import VinEnv
+    from vin_doom.play import check_animation_path, make_agent, record_episodes, save_animation
+
+    def fail(error: Exception) -> None:  # one line however long: no wrapping, no markup
+        console.print(f"[red]error:[/red] {escape(str(error))}", highlight=False, soft_wrap=True)
+        raise typer.Exit(1)
+
+    try:
+        check_animation_path(out)
+        env = VinEnv(scene, render_mode="rgb_array")
+    except (ValueError, FileNotFoundError) as error:  # incl. SceneNotFoundError
+        fail(error)
+    try:
+        policy = make_agent(agent, env, seed)
+        frames, stats = record_episodes(env, policy, episodes, seed)
+    except ValueError as error:
+        fail(error)
+    finally:
+        env.close()
+    for episode in stats:
+        typer.echo(episode.summary())
+    save_animation(frames, out, fps)
+    console.print(f"wrote {len(frames)} frames to {out}", highlight=False)
+
+
 @plans_app.command("generate")
 def plans_generate(
     out: Annotated[Path, typer.Argument(help="Folder to write the plan images into.")] = Path(

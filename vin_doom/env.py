@@ -283,9 +283,11 @@ class VinEnv(gym.Env):
             # The map's exit ring around the goal ended the map: arrival.
             self._success = True
             reward += self.success_reward
+            # The engine has no state after the exit: the pose is where the ring was crossed.
+            self._pose[:2] = self._ring_point(*self._path[-1])
             obs = self._terminal_observation()
             now = 0.0
-            self._add_path_point(*self._ring_point(*self._path[-1]))
+            self._add_path_point(*self._pose[:2])
         else:
             obs = self._observe(state)
             now = self._geodesic(*self._pose[:2])

@@ -1,7 +1,8 @@
 """A scene's preview picture: the map from above beside the player's first view.
 
-The top-down half is drawn from the scene's own geometry (walls, goal ring,
-starts and their headings, the spawn); the first-person half is rendered by
+The top-down half is drawn from the scene's own geometry with
+`vin_doom.render.TopDownMap` (walls, goal ring) plus the starts and their
+headings and the spawn; the first-person half is rendered by
 ViZDoom from the single-player spawn, which faces the goal.
 """
 
@@ -16,44 +17,26 @@ from PIL import Image, ImageDraw, ImageFont
 
 from vin_doom.geometry import Loop
 from vin_doom.grid import NavGrid
-from vin_doom.placement import GOAL_RADIUS, Placement
+from vin_doom.placement import Placement
+from vin_doom.render import BACKGROUND, MARGIN, TopDownMap
 
 TOP_VIEW_SIDE = 400
-MARGIN = 10
-BACKGROUND = (255, 255, 255)
-FLOOR = (236, 214, 170)
-WALL = (70, 60, 55)
-GOAL = (220, 20, 20)
 START = (40, 90, 200)
 SPAWN = (0, 150, 60)
 TITLE_HEIGHT = 22
 
 
 def top_view(grid: NavGrid, loops: Sequence[Loop], placement: Placement) -> Image.Image:
-    """The map seen from above, north up, scaled to fit `TOP_VIEW_SIDE` pixels."""
-    width_units, height_units = grid.shape[1] * grid.cell, grid.shape[0] * grid.cell
-    scale = (TOP_VIEW_SIDE - 2 * MARGIN) / max(width_units, height_units)
-    image = Image.new("RGB", (TOP_VIEW_SIDE, TOP_VIEW_SIDE), BACKGROUND)
-    draw = ImageDraw.Draw(image)
+    """The map seen from above, north up, scaled to fit `TOP_VIEW_SIDE` pixels:
+    `TopDownMap`'s floor, walls and goal, with the starts and the spawn under the goal."""
 
-    def to_px(x: float, y: float) -> tuple[float, float]:
-        return (MARGIN + x * scale, MARGIN + (height_units - y) * scale)
+    def markers(draw: ImageDraw.ImageDraw, topdown: TopDownMap) -> None:
+        for start in placement.starts:
+            _arrow(draw, topdown.to_px(start.x, start.y), start.angle, START, 3)
+        spawn = placement.spawn
+        _arrow(draw, topdown.to_px(spawn.x, spawn.y), spawn.angle, SPAWN, 5)
 
-    floor = Image.fromarray(np.where(grid.free[..., None], FLOOR, BACKGROUND).astype(np.uint8))
-    size = (max(round(width_units * scale), 1), max(round(height_units * scale), 1))
-    image.paste(floor.resize(size, Image.Resampling.NEAREST), (MARGIN, MARGIN))
-    for loop in loops:
-        points = [to_px(x, y) for x, y in loop]
-        draw.line([*points, points[0]], fill=WALL, width=2)
-    for start in placement.starts:
-        _arrow(draw, to_px(start.x, start.y), start.angle, START, 3)
-    spawn = placement.spawn
-    _arrow(draw, to_px(spawn.x, spawn.y), spawn.angle, SPAWN, 5)
-    gx, gy = to_px(*placement.goal)
-    r = max(GOAL_RADIUS * scale, 3)
-    draw.ellipse([gx - r, gy - r, gx + r, gy + r], outline=GOAL, width=2)
-    draw.ellipse([gx - 3, gy - 3, gx + 3, gy + 3], fill=GOAL)
-    return image
+    return TopDownMap(grid, loops, placement.goal, side=TOP_VIEW_SIDE).draw(markers)
 
 
 def _arrow(draw: ImageDraw.ImageDraw, at: tuple[float, float], angle: int, colour, size: float):
