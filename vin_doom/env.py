@@ -111,6 +111,8 @@ class VinEnv(gym.Env):
         self.living_reward = living_reward
         self.shaping = shaping
         self.shaping_gamma = shaping_gamma
+        if max_episode_steps is not None and max_episode_steps < 1:
+            raise ValueError("max_episode_steps must be >= 1 (None: the authors' 2100 tics)")
         self.max_episode_steps = max_episode_steps or math.ceil(EPISODE_TICS / frame_skip)
         self.render_mode = render_mode
 
@@ -148,7 +150,8 @@ class VinEnv(gym.Env):
         game.set_screen_resolution(RESOLUTIONS[self.resolution])
         game.set_screen_format(vzd.ScreenFormat.RGB24)
         game.set_depth_buffer_enabled("depth" in self.observation_keys)
-        game.set_labels_buffer_enabled(True)  # success is cross-checked with it
+        # Off unless observed: the labels buffer costs ~40% of the engine's speed.
+        game.set_labels_buffer_enabled("labels" in self.observation_keys)
         game.set_automap_buffer_enabled("automap" in self.observation_keys)
         if "automap" in self.observation_keys:
             game.set_automap_mode(vzd.AutomapMode.OBJECTS)
@@ -257,18 +260,20 @@ class VinEnv(gym.Env):
         self._reset_episode_stats()
         obs = self._observe(self._engine_call(start_episode))
         px, py = self._pose[:2]
-        self._start_distance = self._geodesic(px, py)
+        self._start_distance = self._current_distance = self._geodesic(px, py)
         self._path = [(px, py)]
         return obs, self._info(terminal=False)
 
     def step(self, action):
-        if not self.action_space.contains(action):
+        if isinstance(action, np.ndarray) and action.shape == () and action.dtype.kind in "iu":
+            action = int(action)
+        if not (isinstance(action, (int, np.integer)) and 0 <= action < len(ACTIONS)):
             raise ValueError(
                 f"invalid action {action!r}; expected 0 (forward), 1 (left), 2 (right)"
             )
         if self._engine is None or self._pose is None:
             raise RuntimeError("call reset() before step()")
-        previous = self._geodesic(*self._pose[:2])
+        previous = self._current_distance
         buttons = self._buttons[int(action)]
 
         def act(game: vzd.DoomGame) -> tuple[bool, vzd.GameState | None]:
@@ -299,6 +304,7 @@ class VinEnv(gym.Env):
                 obs = self._observe(self._engine_call(self._teleport))
                 now = self._geodesic(*self._pose[:2])
                 self._path.append(tuple(self._pose[:2]))
+        self._current_distance = now
         if self.shaping:
             potential = -self.shaping * np.array([previous, now]) / (GOAL_RADIUS * 2)
             reward += self.shaping_gamma * potential[1] - potential[0]
@@ -338,6 +344,7 @@ class VinEnv(gym.Env):
         self._pose: np.ndarray | None = None
         self._path: list[tuple[float, float]] = []
         self._start_distance = float("nan")
+        self._current_distance = float("nan")
 
     def _geodesic(self, x: float, y: float) -> float:
         row, col = self._grid.cell_at(x, y)
@@ -386,7 +393,8 @@ class VinEnv(gym.Env):
         return semantic
 
     def _terminal_observation(self) -> dict[str, np.ndarray]:
-        """The episode is over (the engine has no state): zeros, the pose at the goal."""
+        """The episode is over (the engine has no state): zeros, and the pose where the
+        success ring was crossed."""
         obs = {
             k: np.zeros(self.observation_space[k].shape, self.observation_space[k].dtype)
             for k in self.observation_keys
@@ -396,9 +404,8 @@ class VinEnv(gym.Env):
         return obs
 
     def _info(self, terminal: bool) -> dict[str, Any]:
-        x, y = self._path[-1] if self._path else (float(self._pose[0]), float(self._pose[1]))
         info = {
-            "distance_to_goal": 0.0 if self._success else self._geodesic(x, y),
+            "distance_to_goal": 0.0 if self._success else self._current_distance,
             "success": self._success or self._arrivals > 0,
             "path_length": self._path_length,
             "start_distance": self._start_distance,

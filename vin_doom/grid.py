@@ -8,6 +8,7 @@ the picture seen from above, not its mirror image.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -88,7 +89,7 @@ class NavGrid:
     def cell_at(self, x: float, y: float) -> tuple[int, int]:
         """The (row, col) of the cell containing map point (x, y)."""
         rows = self.free.shape[0]
-        return (int(np.floor(rows - y / self.cell)), int(np.floor(x / self.cell)))
+        return (math.floor(rows - y / self.cell), math.floor(x / self.cell))
 
     def plan_px_to_cell(self, row_px: float, col_px: float) -> tuple[int, int]:
         return (

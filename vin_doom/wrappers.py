@@ -1,0 +1,144 @@
+"""Wrappers that turn `VinEnv`'s Dict observation into what a pixel agent trains on.
+
+The paper's agents see 4 stacked grayscale frames; like the DQN/A3C Atari
+preprocessing the paper follows, `make_training_env` converts the RGB view to
+grayscale, resizes it to 84x84 and stacks the last 4 frames, so an observation
+is a ``(4, 84, 84)`` uint8 array (channels first, what CNN policies expect).
+Size, stack depth and frame skip are parameters.
+
+Gymnasium's `FrameStackObservation` and `RecordEpisodeStatistics` are used as
+they are. Two are replaced by Pillow equivalents:
+
+- `GrayscaleFrame` computes what gymnasium's `GrayscaleObservation` computes
+  (the same luma weights, within one grey level) in Pillow's C code: gymnasium's
+  float64 NumPy version took 0.4-1.5 ms per 160x120 frame, several times the
+  engine's own step, and made the training env 2.6x slower than bare ViZDoom
+  (``benchmarks/env_speed.py``).
+- `ResizeFrame`: gymnasium's `ResizeObservation` needs OpenCV, which is not a
+  dependency of vin-doom; Pillow's ``BOX`` filter averages areas like the
+  OpenCV ``INTER_AREA`` that gymnasium uses.
+
+Each wrapper sets its ``observation_space`` in ``__init__``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.wrappers import FrameStackObservation, RecordEpisodeStatistics
+from PIL import Image
+
+#: The paper's preprocessing: 84x84 grayscale frames, 4 stacked.
+TRAINING_SIZE = (84, 84)
+TRAINING_STACK = 4
+#: Luma weights of gymnasium's `GrayscaleObservation` (ITU-R BT.709), as a Pillow matrix.
+_LUMA = (0.2125, 0.7154, 0.0721, 0.0)
+
+
+class PixelObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
+    """Keep one image of a Dict observation: ``{"rgb": ..., "pose": ...}`` -> ``rgb``."""
+
+    def __init__(self, env: gym.Env, key: str = "rgb") -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, key=key)
+        gym.ObservationWrapper.__init__(self, env)
+        space = env.observation_space
+        if not isinstance(space, spaces.Dict) or key not in space.spaces:
+            keys = list(space.spaces) if isinstance(space, spaces.Dict) else space
+            raise ValueError(f"PixelObservation: no {key!r} in the observation space ({keys})")
+        self.key = key
+        self.observation_space = space[key]
+
+    def observation(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        return observation[self.key]
+
+
+class GrayscaleFrame(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
+    """uint8 ``(H, W, 3)`` RGB -> ``(H, W)`` grey, like gymnasium's `GrayscaleObservation`."""
+
+    def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.ObservationWrapper.__init__(self, env)
+        space = env.observation_space
+        if not (
+            isinstance(space, spaces.Box)
+            and space.dtype == np.uint8
+            and len(space.shape) == 3
+            and space.shape[2] == 3
+        ):
+            raise ValueError(f"GrayscaleFrame needs a uint8 (H, W, 3) Box, got {space}")
+        self.observation_space = spaces.Box(0, 255, space.shape[:2], np.uint8)
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        return np.asarray(Image.fromarray(observation).convert("L", _LUMA))
+
+
+class ResizeFrame(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
+    """Resize a uint8 ``(H, W)`` or ``(H, W, C)`` image to ``size = (height, width)``
+    by area averaging (Pillow's ``BOX`` filter)."""
+
+    def __init__(self, env: gym.Env, size: tuple[int, int] = TRAINING_SIZE) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, size=size)
+        gym.ObservationWrapper.__init__(self, env)
+        size = tuple(int(s) for s in size)
+        if len(size) != 2 or min(size) < 1:
+            raise ValueError(f"size must be (height, width) with both >= 1, got {size}")
+        space = env.observation_space
+        if not (
+            isinstance(space, spaces.Box) and space.dtype == np.uint8 and len(space.shape) in (2, 3)
+        ):
+            raise ValueError(f"ResizeFrame needs a uint8 image Box, got {space}")
+        self.size = size
+        shape = size + space.shape[2:]
+        self.observation_space = spaces.Box(0, 255, shape, np.uint8)
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        if observation.shape[:2] == self.size:
+            return observation
+        height, width = self.size
+        image = Image.fromarray(observation).resize((width, height), Image.Resampling.BOX)
+        return np.asarray(image, dtype=np.uint8).reshape(self.observation_space.shape)
+
+
+def wrap_for_training(
+    env: gym.Env,
+    *,
+    size: tuple[int, int] = TRAINING_SIZE,
+    stack: int = TRAINING_STACK,
+    key: str = "rgb",
+) -> gym.Env:
+    """Dict env -> ``(stack, height, width)`` uint8 grayscale frames + episode statistics.
+
+    Works on a `VinEnv` or on ``gymnasium.make("vin_doom/VIN-...")``; the env must
+    observe ``key`` (an RGB image). ``info["episode"]`` (return ``r``, length ``l``,
+    time ``t``) is added at each episode's end by `RecordEpisodeStatistics`.
+    """
+    if stack < 1:
+        raise ValueError("stack must be >= 1")
+    env = PixelObservation(env, key)
+    env = GrayscaleFrame(env)
+    env = ResizeFrame(env, size)
+    env = FrameStackObservation(env, stack)
+    return RecordEpisodeStatistics(env)
+
+
+def make_training_env(
+    scene: str = "1bed",
+    *,
+    size: tuple[int, int] = TRAINING_SIZE,
+    stack: int = TRAINING_STACK,
+    frame_skip: int = 4,
+    **env_kwargs: Any,
+) -> gym.Env:
+    """A `VinEnv` on ``scene`` that observes only RGB, wrapped by `wrap_for_training`.
+
+    ``env_kwargs`` go to `VinEnv` (``resolution``, ``shaping``, ``max_episode_steps`` ...).
+    """
+    from vin_doom.env import VinEnv  # ViZDoom is imported only when an env is made
+
+    if "observations" in env_kwargs:
+        raise TypeError("make_training_env observes only 'rgb'; use VinEnv for other keys")
+    env = VinEnv(scene, frame_skip=frame_skip, observations=("rgb",), **env_kwargs)
+    return wrap_for_training(env, size=size, stack=stack)
