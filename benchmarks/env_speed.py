@@ -12,8 +12,7 @@ episode / reset) inside the timed loop:
   env         `VinEnv` (observations rgb, depth, labels, pose): step()
   training    `make_training_env` (rgb only -> grayscale 84x84, 4 stacked)
   raw rgb     bare ViZDoom with only the RGB buffer (what the training env
-              observes), and raw rgb+labels (what its engine renders: VinEnv
-              always enables the labels buffer)
+              observes and its engine renders), and raw rgb+labels
   vec N       `make_vector_env` of training envs, N worker processes;
               steps/s summed over envs (N env steps per vector step)
 

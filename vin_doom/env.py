@@ -41,6 +41,8 @@ RESOLUTIONS = {
     (320, 240): vzd.ScreenResolution.RES_320X240,
     (640, 480): vzd.ScreenResolution.RES_640X480,
 }
+_LABEL_TABLE = np.full(256, LABEL_OTHER, np.uint8)
+_LABEL_TABLE[LABEL_WALL], _LABEL_TABLE[LABEL_FLOOR] = LABEL_WALL, LABEL_FLOOR
 #: ``paper``: the goal fixed per scene, random start, the episode ends on arrival.
 #: ``authors``: the released task: random goal each episode, +reward and a teleport
 #: to a new random start on each arrival, the episode runs to its timeout.
@@ -384,13 +386,16 @@ class VinEnv(gym.Env):
 
     @staticmethod
     def _semantic_labels(state: vzd.GameState) -> np.ndarray:
-        """ViZDoom's labels buffer as classes: 0 wall, 1 floor/ceiling, 2 goal, 3 other."""
-        raw = state.labels_buffer
-        semantic = np.where(raw <= LABEL_FLOOR, raw, LABEL_OTHER).astype(np.uint8)
+        """ViZDoom's labels buffer as classes: 0 wall, 1 floor/ceiling, 2 goal, 3 other.
+
+        One table lookup per pixel: the engine numbers walls 0, floor and ceiling 1
+        and each visible object from 2 up.
+        """
+        table = _LABEL_TABLE.copy()
         for label in state.labels:
             if label.object_name == GOAL_THING:
-                semantic[raw == label.value] = LABEL_GOAL
-        return semantic
+                table[label.value] = LABEL_GOAL
+        return table[state.labels_buffer]
 
     def _terminal_observation(self) -> dict[str, np.ndarray]:
         """The episode is over (the engine has no state): zeros, and the pose where the
