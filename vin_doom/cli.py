@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from enum import Enum
 from pathlib import Path
 from typing import Annotated
 
@@ -174,6 +175,95 @@ def plans_generate(
 
     paths = generate_plan_set(out, per_set=per_set, seed=seed)
     console.print(f"wrote {len(paths)} plans to {out}/", highlight=False)
+
+
+class ModelName(str, Enum):
+    a2c = "a2c"
+    ts = "ts"
+    ats = "ats"
+
+
+@app.command()
+def train(
+    model: Annotated[ModelName, typer.Option(help="Agent: a2c, ts or ats.")] = ModelName.ats,
+    scene: Annotated[str, typer.Option(help="Scene to train in (1bed, 4bed-07).")] = "1bed",
+    frames: Annotated[
+        int, typer.Option(help="Budget in game frames (agent steps x frame skip, all envs).", min=1)
+    ] = 1_000_000,
+    seed: Annotated[int, typer.Option(help="Seed of init, env resets and sampling.")] = 0,
+    envs: Annotated[int, typer.Option(help="Parallel envs (worker processes).", min=1)] = 2,
+    steps: Annotated[
+        int, typer.Option(help="n-step rollout per env and update (20: more frames/s).", min=1)
+    ] = 5,
+    lr: Annotated[float, typer.Option(help="Adam learning rate.")] = 7e-4,
+    out: Annotated[
+        Path | None, typer.Option(help="Run folder (default runs/<model>-<scene>-s<seed>).")
+    ] = None,
+    resume: Annotated[bool, typer.Option(help="Continue the checkpoint in --out.")] = False,
+    tutor: Annotated[
+        Path | None, typer.Option(help="TS/ATS checkpoint whose tutor to load (ts/ats only).")
+    ] = None,
+    freeze_tutor: Annotated[bool, typer.Option(help="Keep the tutor fixed (ts/ats only).")] = False,
+    checkpoint_every: Annotated[
+        int, typer.Option(help="Updates between checkpoints (and env resets).", min=1)
+    ] = 100,
+) -> None:
+    """Train an A2C, TS or ATS agent; checkpoint.pt and progress.csv go to --out."""
+    from rich.markup import escape
+
+    from vin_doom.agents.a2c import A2CConfig
+    from vin_doom.agents.a2c import train as run_training
+    from vin_doom.agents.checkpoint import CheckpointError
+
+    config = A2CConfig(
+        model=model.value,
+        scene=scene,
+        frames=frames,
+        seed=seed,
+        num_envs=envs,
+        num_steps=steps,
+        lr=lr,
+        out=str(out) if out else None,
+        tutor=str(tutor) if tutor else None,
+        freeze_tutor=freeze_tutor,
+        checkpoint_every=checkpoint_every,
+    )
+    try:
+        result = run_training(config, resume=resume)
+    except (CheckpointError, ValueError, FileNotFoundError) as error:
+        console.print(f"[red]error:[/red] {escape(str(error))}", highlight=False, soft_wrap=True)
+        raise typer.Exit(1) from None
+    except KeyboardInterrupt:
+        raise typer.Exit(130) from None
+    console.print(
+        f"trained {result.update} updates ({result.agent_steps} agent steps, "
+        f"{result.game_frames} game frames) in {result.wall_time:.1f} s; "
+        f"checkpoint {result.checkpoint}",
+        highlight=False,
+    )
+
+
+@app.command("eval")
+def eval_command(
+    checkpoint: Annotated[Path, typer.Option(help="Checkpoint to evaluate (checkpoint.pt).")],
+    scene: Annotated[str, typer.Option(help="Scene to evaluate in.")] = "1bed",
+    episodes: Annotated[int, typer.Option(help="Episodes (seeds seed ... seed+n-1).", min=1)] = 100,
+    seed: Annotated[int, typer.Option(help="Seed of the first episode.")] = 0,
+    greedy: Annotated[bool, typer.Option(help="Most probable action instead of sampling.")] = False,
+) -> None:
+    """Evaluate a checkpoint: success rate, SPL, reward and episode length with 95% CIs."""
+    from rich.markup import escape
+
+    from vin_doom.agents.checkpoint import CheckpointError
+    from vin_doom.agents.evaluate import evaluate, format_table
+
+    try:
+        result = evaluate(checkpoint, scene, episodes, seed, greedy=greedy)
+    except (CheckpointError, ValueError, FileNotFoundError) as error:
+        console.print(f"[red]error:[/red] {escape(str(error))}", highlight=False, soft_wrap=True)
+        raise typer.Exit(1) from None
+    for line in format_table(result):
+        typer.echo(line)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,317 @@
+"""The A2C loop, checkpoints and evaluation on a tiny fast fake env (no ViZDoom)."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from gymnasium import spaces
+from gymnasium.vector import SyncVectorEnv
+from gymnasium.wrappers import RecordEpisodeStatistics
+
+from vin_doom.agents.a2c import A2CConfig, n_step_returns, train
+from vin_doom.agents.checkpoint import (
+    CHECKPOINT_NAME,
+    CheckpointError,
+    load_checkpoint,
+    model_from_checkpoint,
+)
+from vin_doom.agents.evaluate import evaluate, wilson_interval
+
+LENGTH = 6  # corridor cells; the goal is the last one
+MAX_STEPS = 12
+
+
+class Corridor(gym.Env):
+    """A 1-D corridor drawn as a (4, 84, 84) image: action 0 steps toward the goal,
+    1 steps back, 2 stays. +1 at the goal (terminated), -0.01 per step, truncated after
+    MAX_STEPS. A uniformly random policy rarely arrives; walking forward always does."""
+
+    def __init__(self) -> None:
+        self.observation_space = spaces.Box(0, 255, (4, 84, 84), np.uint8)
+        self.action_space = spaces.Discrete(3)
+
+    def _obs(self) -> np.ndarray:
+        image = np.zeros((4, 84, 84), np.uint8)
+        column = self.position * (84 // LENGTH)
+        image[:, :, column : column + 84 // LENGTH] = 255
+        return image
+
+    def _info(self, done: bool) -> dict:
+        info = {"success": self.position == LENGTH - 1, "steps": self.steps, "tics": self.steps}
+        if done:
+            info["spl"] = self.shortest / max(self.steps, self.shortest) if info["success"] else 0
+        return info
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.position = int(self.np_random.integers(0, 2))
+        self.shortest = LENGTH - 1 - self.position
+        self.steps = 0
+        return self._obs(), self._info(False)
+
+    def step(self, action):
+        move = {0: 1, 1: -1, 2: 0}[int(action)]
+        self.position = min(max(self.position + move, 0), LENGTH - 1)
+        self.steps += 1
+        terminated = self.position == LENGTH - 1
+        truncated = not terminated and self.steps >= MAX_STEPS
+        reward = (1.0 if terminated else 0.0) - 0.01
+        return self._obs(), reward, terminated, truncated, self._info(terminated or truncated)
+
+
+def corridor_envs(config: A2CConfig) -> SyncVectorEnv:
+    return SyncVectorEnv([lambda: RecordEpisodeStatistics(Corridor())] * config.num_envs)
+
+
+def corridor_env(config: dict, scene: str) -> gym.Env:
+    return RecordEpisodeStatistics(Corridor())
+
+
+def config(tmp_path, name="run", **overrides) -> A2CConfig:
+    settings = dict(
+        model="a2c",
+        scene="corridor",
+        frames=120 * 2 * 5,  # 120 updates of 2 envs x 5 steps, frame skip 1
+        num_envs=2,
+        num_steps=5,
+        frame_skip=1,
+        lr=1e-3,
+        seed=3,
+        out=str(tmp_path / name),
+        checkpoint_every=50,
+        log_every=20,
+    )
+    settings.update(overrides)
+    return A2CConfig(**settings)
+
+
+def run(cfg: A2CConfig, **kwargs):
+    return train(cfg, make_envs=corridor_envs, progress=False, **kwargs)
+
+
+def same_parameters(a: torch.nn.Module, b: torch.nn.Module) -> bool:
+    sa, sb = a.state_dict(), b.state_dict()
+    return sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
+
+
+@pytest.fixture(autouse=True)
+def _single_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # bitwise-reproducible CPU kernels
+    yield
+    torch.set_num_threads(threads)
+
+
+def test_n_step_returns_by_hand():
+    gamma = 0.5
+    # env 0: step 1 reaches the goal, step 2 is the autoreset step, step 3 a new episode.
+    # env 1: step 1 times out; step 2 (autoreset) saw the final observation, value 4.
+    rewards = torch.tensor([[1.0, 1.0], [2.0, 2.0], [0.0, 0.0], [3.0, 3.0]])
+    values = torch.tensor([[9.0, 9.0], [9.0, 9.0], [7.0, 4.0], [9.0, 9.0]])
+    terminated = torch.tensor([[0, 0], [1, 0], [0, 0], [0, 0]], dtype=torch.bool)
+    truncated = torch.tensor([[0, 0], [0, 1], [0, 0], [0, 0]], dtype=torch.bool)
+    valid = torch.tensor([[1, 1], [1, 1], [0, 0], [1, 1]], dtype=torch.bool)
+    next_value = torch.tensor([10.0, 6.0])
+    returns = n_step_returns(rewards, values, terminated, truncated, valid, next_value, gamma)
+    expected = torch.tensor(
+        [
+            [1 + 0.5 * 2, 1 + 0.5 * (2 + 0.5 * 4)],
+            [2.0, 2 + 0.5 * 4],
+            [7.0, 4.0],  # autoreset step: its own value, zero advantage
+            [3 + 0.5 * 10, 3 + 0.5 * 6],
+        ]
+    )
+    torch.testing.assert_close(returns, expected)
+
+
+def test_n_step_returns_truncated_at_rollout_end_bootstraps_next_value():
+    returns = n_step_returns(
+        torch.tensor([[1.0]]),
+        torch.tensor([[0.0]]),
+        torch.tensor([[False]]),
+        torch.tensor([[True]]),
+        torch.tensor([[True]]),
+        torch.tensor([5.0]),
+        0.9,
+    )
+    assert returns.item() == pytest.approx(1 + 0.9 * 5)
+
+
+def test_learns_the_corridor(tmp_path):
+    result = run(config(tmp_path, "a"))
+    cfg = A2CConfig(**load_checkpoint(result.checkpoint)["config"])
+    assert result.update == cfg.num_updates == 120
+    assert result.game_frames == result.agent_steps == 120 * 10  # frame skip 1
+    random_success = evaluate_success(tmp_path, result.checkpoint, untrained=True)
+    trained_success = evaluate_success(tmp_path, result.checkpoint)
+    assert trained_success >= 0.9 > 0.4 > random_success, (trained_success, random_success)
+    rows = (tmp_path / "a" / "progress.csv").read_text().splitlines()
+    assert rows[0].startswith("update,agent_steps,game_frames,wall_time,sps,fps")
+    assert len(rows) == 1 + 120 // 20
+    greedy = evaluate(result.checkpoint, "corridor", 5, greedy=True, make_env=corridor_env)
+    assert greedy["greedy"] and greedy["success_rate"]["mean"] == 1.0
+    assert greedy["length_steps"]["mean"] == greedy["length_frames"]["mean"] <= MAX_STEPS
+    last = dict(zip(rows[0].split(","), rows[-1].split(",")))
+    assert int(last["episodes"]) > 50 and float(last["success_rate"]) > 0.5, last
+
+
+def test_same_seed_same_result(tmp_path):
+    a = run(config(tmp_path, "a", frames=20 * 10))
+    b = run(config(tmp_path, "b", frames=20 * 10))
+    assert same_parameters(a.model, b.model)
+    c = run(config(tmp_path, "c", frames=20 * 10, seed=4))
+    assert not same_parameters(a.model, c.model)
+
+
+def evaluate_success(tmp_path, checkpoint, untrained=False) -> float:
+    if untrained:  # the same architecture at init: a near-uniform policy
+        data = torch.load(checkpoint, weights_only=True)
+        torch.manual_seed(0)
+        fresh = model_from_checkpoint({**data, "path": str(checkpoint)})
+        for p in fresh.parameters():
+            torch.nn.init.zeros_(p)
+        data["model_state"] = fresh.state_dict()
+        checkpoint = tmp_path / "untrained.pt"
+        torch.save(data, checkpoint)
+    result = evaluate(checkpoint, "corridor", 30, seed=0, make_env=corridor_env)
+    assert result["episodes"] == 30
+    low, high = result["success_rate"]["low"], result["success_rate"]["high"]
+    assert low <= result["success_rate"]["mean"] <= high
+    return result["success_rate"]["mean"]
+
+
+def test_resume_equals_uninterrupted(tmp_path):
+    whole = run(config(tmp_path, "whole", frames=40 * 10, checkpoint_every=10))
+    first = run(config(tmp_path, "parts", frames=20 * 10, checkpoint_every=10))
+    assert first.update == 20
+    resumed = run(config(tmp_path, "parts", frames=40 * 10, checkpoint_every=10), resume=True)
+    assert resumed.update == 40
+    assert same_parameters(whole.model, resumed.model)
+    a = load_checkpoint(whole.checkpoint)
+    b = load_checkpoint(resumed.checkpoint)
+    assert a["agent_steps"] == b["agent_steps"] == 40 * 10
+    assert torch.equal(a["rng"]["torch"], b["rng"]["torch"])
+    rows = (tmp_path / "parts" / "progress.csv").read_text().splitlines()
+    updates = [int(r.split(",")[0]) for r in rows[1:]]
+    assert updates == sorted(set(updates)) and updates[-1] == 40
+
+
+class InterruptedEnvs(SyncVectorEnv):
+    """Ctrl-C arrives during the 23rd vector step (in update 5 of 5-step rollouts)."""
+
+    def __init__(self, config: A2CConfig) -> None:
+        super().__init__([lambda: RecordEpisodeStatistics(Corridor())] * config.num_envs)
+        self.calls = 0
+        self.was_closed = False
+
+    def step(self, actions):
+        self.calls += 1
+        if self.calls == 23:
+            raise KeyboardInterrupt
+        return super().step(actions)
+
+    def close(self, **kwargs):
+        self.was_closed = True
+        super().close(**kwargs)
+
+
+def test_ctrl_c_saves_a_checkpoint_closes_envs_and_resumes(tmp_path):
+    made = []
+
+    def make(config):
+        made.append(InterruptedEnvs(config))
+        return made[-1]
+
+    cfg = config(tmp_path, frames=10 * 10, checkpoint_every=100)
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, make_envs=make, progress=False)
+    assert made[0].was_closed
+    data = load_checkpoint(tmp_path / "run" / CHECKPOINT_NAME)
+    assert data["update"] == 4 and data["agent_steps"] == 40  # the 4 completed updates
+    assert run(cfg, resume=True).update == 10
+
+
+def test_resume_refuses_another_config(tmp_path):
+    run(config(tmp_path, frames=20, checkpoint_every=1))
+    with pytest.raises(CheckpointError, match="trained with model='a2c', not 'ts'"):
+        run(config(tmp_path, model="ts", frames=40), resume=True)
+    with pytest.raises(ValueError, match="pass --resume"):
+        run(config(tmp_path, frames=40))
+
+
+def test_checkpoint_loads_with_weights_only(tmp_path):
+    result = run(config(tmp_path, model="ts", frames=20))
+    data = torch.load(result.checkpoint, weights_only=True)
+    assert data["model"] == "ts" and data["update"] == 2 and data["agent_steps"] == 20
+    assert set(data["rng"]) == {"torch", "numpy", "python"}
+    assert data["optimizer_state"]["state"], "Adam moments are saved"
+    assert same_parameters(model_from_checkpoint(load_checkpoint(result.checkpoint)), result.model)
+
+
+def test_corrupt_and_mismatched_checkpoints_raise_checkpoint_error(tmp_path):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint at all")
+    with pytest.raises(CheckpointError, match="not a readable checkpoint") as error:
+        load_checkpoint(bad)
+    assert "\n" not in str(error.value)
+    with pytest.raises(CheckpointError, match="no such checkpoint"):
+        load_checkpoint(tmp_path / "missing.pt")
+    torch.save({"weights": torch.zeros(2)}, bad)
+    with pytest.raises(CheckpointError, match="not a vin-doom training checkpoint"):
+        load_checkpoint(bad)
+    result = run(config(tmp_path, frames=10))
+    data = torch.load(result.checkpoint, weights_only=True)
+    data["config"]["frame_size"] = 64  # weights for 84x84 frames, a config for 64x64
+    torch.save(data, bad)
+    with pytest.raises(CheckpointError, match="weights do not fit the model") as error:
+        model_from_checkpoint(load_checkpoint(bad))
+    assert "\n" not in str(error.value)
+    with pytest.raises(CheckpointError, match="has no tutor"):  # an a2c checkpoint as tutor
+        run(config(tmp_path, "t", model="ts", tutor=str(result.checkpoint)))
+
+
+def test_frozen_tutor_is_unchanged_and_loaded(tmp_path):
+    tutor_run = run(config(tmp_path, "tutor", model="ats", frames=20))
+    student = run(
+        config(
+            tmp_path,
+            "student",
+            model="ats",
+            frames=40,
+            tutor=str(tutor_run.checkpoint),
+            freeze_tutor=True,
+        )
+    )
+    expected = tutor_run.model.tutor.state_dict()
+    for key, value in student.model.tutor.state_dict().items():
+        assert torch.equal(value, expected[key]), key
+    assert not torch.equal(  # the student did train
+        student.model.student.net[0].weight, tutor_run.model.student.net[0].weight
+    )
+    with pytest.raises(CheckpointError, match="tutor does not fit this TS"):
+        run(config(tmp_path, "ts", model="ts", frames=10, tutor=str(tutor_run.checkpoint)))
+
+
+def test_config_derives_counts_and_refuses_bad_settings(tmp_path):
+    cfg = A2CConfig(frames=1000, num_envs=2, num_steps=5, frame_skip=4)
+    assert cfg.frames_per_update == 40 and cfg.num_updates == 25
+    assert str(A2CConfig(model="ts", scene="2bed", seed=1).run_dir) == "runs/ts-2bed-s1"
+    assert "game frames" in A2CConfig.help("frames")
+    with pytest.raises(ValueError, match="need a ts or ats model"):
+        run(config(tmp_path, model="a2c", freeze_tutor=True))
+    with pytest.raises(ValueError, match="scene sets"):
+        run(config(tmp_path, scene="4bed-*"))
+    with pytest.raises(ValueError, match="unknown model"):
+        run(config(tmp_path, model="ppo"))
+
+
+def test_wilson_interval():
+    low, high = wilson_interval(0, 10)
+    assert low == 0 and 0.27 < high < 0.29
+    low, high = wilson_interval(5, 10)
+    assert low == pytest.approx(0.2366, abs=1e-3) and high == pytest.approx(0.7634, abs=1e-3)
+    assert all(math.isnan(v) for v in wilson_interval(0, 0))

@@ -1,0 +1,74 @@
+"""`vin train` and `vin eval` as a user runs them: real subprocesses, real ViZDoom."""
+
+from __future__ import annotations
+
+import csv
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+
+def vin(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    executable = shutil.which("vin") or str(Path(sys.executable).with_name("vin"))
+    return subprocess.run(
+        [executable, *args], cwd=cwd, capture_output=True, text=True, timeout=300, check=False
+    )
+
+
+def error_lines(result: subprocess.CompletedProcess) -> list[str]:
+    return [line for line in result.stderr.splitlines() if line.startswith("error:")]
+
+
+@pytest.mark.engine
+def test_train_then_eval_ats_on_1bed(tmp_path):
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    run = tmp_path / "run"
+    result = vin(
+        "train", "--model", "ats", "--scene", "1bed", "--frames", "2000", "--envs", "2",
+        "--out", str(run), cwd=cwd,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert "50 updates (500 agent steps, 2000 game frames)" in result.stderr
+    with (run / "progress.csv").open() as file:
+        rows = list(csv.DictReader(file))
+    assert rows and int(rows[-1]["game_frames"]) == 2000 and float(rows[-1]["fps"]) > 0
+    data = torch.load(run / "checkpoint.pt", weights_only=True)
+    assert data["model"] == "ats" and data["update"] == 50
+
+    result = vin("eval", "--checkpoint", str(run / "checkpoint.pt"), "--episodes", "3", cwd=cwd)
+    assert result.returncode == 0, result.stderr
+    assert "3 episodes" in result.stdout
+    assert any(line.startswith("success") for line in result.stdout.splitlines())
+    assert any(line.startswith("SPL") for line in result.stdout.splitlines())
+
+    (tmp_path / "bad.pt").write_bytes(b"\x00garbage")
+    result = vin("eval", "--checkpoint", str(tmp_path / "bad.pt"), cwd=cwd)
+    assert result.returncode == 1
+    assert error_lines(result) == [result.stderr.strip()], result.stderr
+    assert "not a readable checkpoint" in result.stderr
+
+    result = vin("train", "--model", "ts", "--out", str(run), "--resume", cwd=cwd)
+    assert result.returncode == 1
+    assert error_lines(result) == [result.stderr.strip()], result.stderr
+    assert "model='ats', not 'ts'" in result.stderr
+    assert sorted(p.name for p in cwd.iterdir()) == []
+
+
+def test_train_refuses_a_tutor_for_a2c(tmp_path):
+    result = vin("train", "--model", "a2c", "--freeze-tutor", "--out", str(tmp_path), cwd=tmp_path)
+    assert result.returncode == 1
+    assert error_lines(result) == [result.stderr.strip()], result.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_train_unknown_scene_is_one_error_line(tmp_path):
+    result = vin("train", "--scene", "nosuch", "--out", str(tmp_path / "run"), cwd=tmp_path)
+    assert result.returncode == 1
+    assert error_lines(result) == [result.stderr.strip()], result.stderr
+    assert "scene 'nosuch' not found" in result.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == []

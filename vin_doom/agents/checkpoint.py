@@ -1,0 +1,196 @@
+"""Training checkpoints that ``torch.load(path, weights_only=True)`` reads back.
+
+A checkpoint is one dict of tensors and primitives (no pickled custom objects):
+
+- ``format``, ``version``: what this file is (`FORMAT`, `VERSION`).
+- ``model``: the model's name (``a2c``, ``ts``, ``ats``); ``model_state``: its ``state_dict``.
+- ``optimizer_state``: the Adam ``state_dict``.
+- ``config``: the `A2CConfig` as a dict of primitives (paths as strings).
+- ``update``, ``agent_steps``, ``game_frames``, ``wall_time``, ``episodes``: progress so far.
+- ``rng``: torch, NumPy and Python RNG states (`rng_state`).
+- ``recent_episodes``: the episode statistics window of the progress log.
+
+Files are written atomically (`vin_doom.files.atomic_path`): a crash while saving leaves the
+previous checkpoint intact. Anything wrong with a file (unreadable, not a checkpoint, another
+model, other shapes) is a `CheckpointError` with a one-line message.
+"""
+
+from __future__ import annotations
+
+import random
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from vin_doom.agents.models import ActorCritic, make_model
+from vin_doom.files import atomic_path
+
+FORMAT = "vin-doom/a2c-checkpoint"
+VERSION = 1
+#: The file a run keeps its latest checkpoint in, inside the run folder.
+CHECKPOINT_NAME = "checkpoint.pt"
+_REQUIRED = ("model", "model_state", "optimizer_state", "config", "update", "agent_steps")
+
+
+class CheckpointError(Exception):
+    """A checkpoint that cannot be used: unreadable, not ours, or for another model/shape."""
+
+
+def rng_state() -> dict[str, Any]:
+    """torch, NumPy (global) and Python ``random`` states, as tensors and primitives."""
+    name, keys, pos, has_gauss, cached = np.random.get_state()
+    return {
+        "torch": torch.get_rng_state(),
+        "numpy": {
+            "bit_generator": str(name),
+            "keys": torch.from_numpy(np.asarray(keys, dtype=np.int64)),
+            "pos": int(pos),
+            "has_gauss": int(has_gauss),
+            "cached_gaussian": float(cached),
+        },
+        "python": _to_lists(random.getstate()),
+    }
+
+
+def set_rng_state(state: Mapping[str, Any]) -> None:
+    """Restore what `rng_state` returned."""
+    torch.set_rng_state(state["torch"])
+    n = state["numpy"]
+    np.random.set_state(
+        (
+            n["bit_generator"],
+            n["keys"].numpy().astype(np.uint32),
+            n["pos"],
+            n["has_gauss"],
+            n["cached_gaussian"],
+        )
+    )
+    version, internal, gauss = state["python"]
+    random.setstate((version, tuple(internal), gauss))
+
+
+def _to_lists(value: Any) -> Any:
+    return [_to_lists(v) for v in value] if isinstance(value, tuple) else value
+
+
+def save_checkpoint(
+    path: Path,
+    *,
+    model: nn.Module,
+    optimizer: torch.optim.Optimizer,
+    config: Mapping[str, Any],
+    update: int,
+    agent_steps: int,
+    game_frames: int,
+    wall_time: float,
+    episodes: int = 0,
+    recent_episodes: list[list[float]] | None = None,
+) -> Path:
+    """Write a checkpoint to ``path`` atomically; returns ``path``."""
+    path = Path(path)
+    data = {
+        "format": FORMAT,
+        "version": VERSION,
+        "model": str(config["model"]),
+        "model_state": {k: v.detach().clone() for k, v in model.state_dict().items()},
+        "optimizer_state": optimizer.state_dict(),
+        "config": dict(config),
+        "update": int(update),
+        "agent_steps": int(agent_steps),
+        "game_frames": int(game_frames),
+        "wall_time": float(wall_time),
+        "episodes": int(episodes),
+        "rng": rng_state(),
+        "recent_episodes": [list(map(float, e)) for e in recent_episodes or []],
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as temporary:
+        torch.save(data, temporary)
+    return path
+
+
+def load_checkpoint(path: Path) -> dict[str, Any]:
+    """Read and check a checkpoint (``weights_only=True``); `CheckpointError` if unusable."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such checkpoint file")
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # zip, pickle and EOF errors alike: a damaged or foreign file
+        first = str(error).strip().splitlines()[0] if str(error).strip() else ""
+        raise CheckpointError(
+            f"{path}: not a readable checkpoint ({type(error).__name__}: {first[:160]})"
+        ) from error
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise CheckpointError(f"{path}: not a vin-doom training checkpoint")
+    if data.get("version") != VERSION:
+        raise CheckpointError(
+            f"{path}: checkpoint version {data.get('version')!r}, this code reads {VERSION}"
+        )
+    missing = [k for k in _REQUIRED if k not in data]
+    if missing:
+        raise CheckpointError(f"{path}: checkpoint lacks {', '.join(missing)}")
+    data["path"] = str(path)
+    return data
+
+
+def build_model(config: Mapping[str, Any]) -> ActorCritic:
+    """The (untrained) model a config describes: ``model``, ``stack``, ``frame_size``."""
+    size = int(config["frame_size"])
+    name, stack = str(config["model"]), int(config["stack"])
+    return make_model(name, in_channels=stack, frame_size=(size, size))
+
+
+def load_model_state(model: nn.Module, state: Mapping[str, torch.Tensor], source: str) -> None:
+    """``model.load_state_dict(state, strict=True)``, with a one-line `CheckpointError`
+    naming missing, unexpected and mis-shaped keys when the state does not fit."""
+    own = model.state_dict()
+    missing = sorted(set(own) - set(state))
+    unexpected = sorted(set(state) - set(own))
+    mismatched = [
+        f"{k} {tuple(state[k].shape)} vs {tuple(own[k].shape)}"
+        for k in sorted(set(own) & set(state))
+        if tuple(state[k].shape) != tuple(own[k].shape)
+    ]
+    if missing or unexpected or mismatched:
+        problems = []
+        if missing:
+            problems.append(f"missing {_few(missing)}")
+        if unexpected:
+            problems.append(f"unexpected {_few(unexpected)}")
+        if mismatched:
+            problems.append(f"shapes differ (file vs model) {_few(mismatched)}")
+        raise CheckpointError(f"{source}: weights do not fit the model: " + "; ".join(problems))
+    model.load_state_dict(dict(state), strict=True)
+
+
+def model_from_checkpoint(data: Mapping[str, Any]) -> ActorCritic:
+    """The trained model of a loaded checkpoint (eval mode)."""
+    source = str(data.get("path", "checkpoint"))
+    try:
+        model = build_model(data["config"])
+    except (KeyError, ValueError, TypeError) as error:
+        raise CheckpointError(f"{source}: config describes no model ({error})") from error
+    load_model_state(model, data["model_state"], source)
+    return model.eval()
+
+
+def tutor_state(data: Mapping[str, Any]) -> dict[str, torch.Tensor]:
+    """The tutor weights (``tutor.*`` keys, prefix removed) of a TS/ATS checkpoint."""
+    source = str(data.get("path", "checkpoint"))
+    if data["model"] not in ("ts", "ats"):
+        raise CheckpointError(
+            f"{source}: an {data['model']} checkpoint has no tutor; a tutor comes from a "
+            "ts or ats checkpoint"
+        )
+    prefix = "tutor."
+    return {k[len(prefix) :]: v for k, v in data["model_state"].items() if k.startswith(prefix)}
+
+
+def _few(items: list[str], limit: int = 4) -> str:
+    shown = ", ".join(items[:limit])
+    return f"[{shown}{f', ... {len(items) - limit} more' if len(items) > limit else ''}]"

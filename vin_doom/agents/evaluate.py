@@ -1,0 +1,156 @@
+"""Evaluate a trained checkpoint: success rate, SPL, reward and episode length with 95% CIs.
+
+Episodes run one at a time in one env (the checkpoint's preprocessing: frame size, stack,
+frame skip); episode ``i`` is reset with seed ``seed + i``, as in ``vin play``, so two
+checkpoints evaluated with the same seed meet the same starts.
+
+Actions are *sampled* from the policy by default (``greedy=False``): the agents are trained
+as stochastic policies and the paper reports no greedy evaluation; an argmax policy of a
+memoryless (frame-stack) agent can lock into a turning loop in a spot where its sampled
+policy recovers. ``greedy=True`` takes the most probable action instead.
+
+Intervals: Wilson score for the success rate (a proportion, sensible at 0 and 1 and for
+few episodes), normal ``mean +- 1.96 * sd / sqrt(n)`` for SPL (clipped to [0, 1]), reward
+and length (NaN for fewer than two episodes).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torch.distributions import Categorical
+
+from vin_doom.agents.checkpoint import load_checkpoint, model_from_checkpoint
+
+Z95 = 1.959963984540054
+
+
+def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a proportion ``successes / n``."""
+    if n == 0:
+        return (float("nan"), float("nan"))
+    p = successes / n
+    denominator = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denominator
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denominator
+    # Exactly 0 and 1 at the extremes (rounding would put p itself just outside).
+    return (max(0.0, min(p, centre - half)), min(1.0, max(p, centre + half)))
+
+
+def normal_interval(values: np.ndarray, z: float = Z95) -> tuple[float, float]:
+    """``mean +- z * standard error``; NaN for fewer than two values."""
+    if len(values) < 2:
+        return (float("nan"), float("nan"))
+    mean, half = float(np.mean(values)), z * float(np.std(values, ddof=1)) / math.sqrt(len(values))
+    return (mean - half, mean + half)
+
+
+def _estimate(mean: float, interval: tuple[float, float]) -> dict[str, float]:
+    return {"mean": float(mean), "low": float(interval[0]), "high": float(interval[1])}
+
+
+def evaluate(
+    checkpoint: Path,
+    scene: str,
+    episodes: int,
+    seed: int = 0,
+    *,
+    greedy: bool = False,
+    make_env: Callable[[dict[str, Any], str], gym.Env] | None = None,
+) -> dict[str, Any]:
+    """Run ``episodes`` episodes of the checkpoint's agent in ``scene``.
+
+    Returns ``{"checkpoint", "model", "scene", "episodes", "greedy", "success_rate", "spl",
+    "reward", "length_steps", "length_frames", "per_episode"}``; each metric is
+    ``{"mean", "low", "high"}`` (95% CI). Lengths are in agent steps and in game frames
+    (steps x the checkpoint's frame skip). ``make_env(config, scene)`` builds the env
+    (default `vin_doom.wrappers.make_training_env` with the checkpoint's preprocessing).
+    Raises `CheckpointError` for an unusable checkpoint.
+    """
+    if episodes < 1:
+        raise ValueError("episodes must be >= 1")
+    data = load_checkpoint(Path(checkpoint))
+    model = model_from_checkpoint(data)
+    config = data["config"]
+    env = (make_env or _training_env)(config, scene)
+    generator = torch.Generator().manual_seed(seed)
+    per_episode = []
+    try:
+        for i in range(episodes):
+            obs, info = env.reset(seed=seed + i)
+            total, done = 0.0, False
+            while not done:
+                with torch.no_grad():
+                    logits, _ = model(torch.as_tensor(np.asarray(obs))[None])
+                if greedy:
+                    action = int(logits.argmax(dim=1))
+                else:
+                    probs = Categorical(logits=logits).probs
+                    action = int(torch.multinomial(probs, 1, generator=generator))
+                obs, reward, terminated, truncated, info = env.step(action)
+                total += float(reward)
+                done = terminated or truncated
+            steps = int(info.get("steps", 0))
+            per_episode.append(
+                {
+                    "seed": seed + i,
+                    "success": bool(info.get("success", False)),
+                    "spl": float(info.get("spl", 0.0)),
+                    "reward": total,
+                    "steps": steps,
+                    "frames": int(info.get("tics", steps * int(config["frame_skip"]))),
+                }
+            )
+    finally:
+        env.close()
+    column = {k: np.array([e[k] for e in per_episode], dtype=float) for k in per_episode[0]}
+    successes = int(column["success"].sum())
+    result: dict[str, Any] = {
+        "checkpoint": str(checkpoint),
+        "model": data["model"],
+        "scene": scene,
+        "episodes": episodes,
+        "greedy": greedy,
+        "success_rate": _estimate(successes / episodes, wilson_interval(successes, episodes)),
+    }
+    low, high = normal_interval(column["spl"])
+    result["spl"] = _estimate(column["spl"].mean(), (max(low, 0.0), min(high, 1.0)))
+    for name, key in (("reward", "reward"), ("length_steps", "steps"), ("length_frames", "frames")):
+        result[name] = _estimate(column[key].mean(), normal_interval(column[key]))
+    result["per_episode"] = per_episode
+    return result
+
+
+def _training_env(config: dict[str, Any], scene: str) -> gym.Env:
+    from vin_doom.wrappers import make_training_env
+
+    size = int(config["frame_size"])
+    return make_training_env(
+        scene, size=(size, size), stack=int(config["stack"]), frame_skip=int(config["frame_skip"])
+    )
+
+
+def format_table(result: dict[str, Any]) -> list[str]:
+    """The metrics as aligned text lines (what ``vin eval`` prints)."""
+    lines = [
+        f"{result['model']} on {result['scene']}: {result['episodes']} episodes, "
+        f"{'greedy' if result['greedy'] else 'sampled'} actions",
+        f"{'metric':<14}{'mean':>10}{'95% CI':>22}",
+    ]
+    for name, label in (
+        ("success_rate", "success"),
+        ("spl", "SPL"),
+        ("reward", "reward"),
+        ("length_steps", "steps"),
+        ("length_frames", "frames"),
+    ):
+        m = result[name]
+        ci = "" if math.isnan(m["low"]) else f"[{m['low']:.3f}, {m['high']:.3f}]"
+        lines.append(f"{label:<14}{m['mean']:>10.3f}{ci:>22}")
+    return lines
