@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import os
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -27,3 +30,23 @@ def in_tmp_cwd(tmp_path, monkeypatch):
     yield tmp_path
     leftovers = sorted(p.name for p in tmp_path.iterdir() if p.name.startswith("_vizdoom"))
     assert not leftovers, f"ViZDoom left files in the working directory: {leftovers}"
+
+
+def vin(
+    *args: str, cwd: Path, timeout: float = 300, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess:
+    """Run the installed `vin` command as a user would (``env``: extra variables)."""
+    executable = shutil.which("vin") or str(Path(sys.executable).with_name("vin"))
+    return subprocess.run(
+        [executable, *args],
+        cwd=cwd,
+        env={**os.environ, **(env or {})},
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+    )
+
+
+def error_lines(result: subprocess.CompletedProcess) -> list[str]:
+    return [line for line in result.stderr.splitlines() if line.startswith("error:")]

@@ -3,27 +3,14 @@
 from __future__ import annotations
 
 import json
-import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import error_lines, vin
 from PIL import Image
 
 ROOMS = "XXXXXXXXX\nX   X   X\nX       X\nX   X   X\nXXXXXXXXX\n"
-
-
-def vin(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    executable = shutil.which("vin") or str(Path(sys.executable).with_name("vin"))
-    return subprocess.run(
-        [executable, *args], cwd=cwd, capture_output=True, text=True, timeout=300, check=False
-    )
-
-
-def error_lines(result: subprocess.CompletedProcess) -> list[str]:
-    return [line for line in result.stderr.splitlines() if line.startswith("error:")]
 
 
 def test_help_lists_the_commands(tmp_path):

@@ -5,14 +5,12 @@ from __future__ import annotations
 import importlib.util
 import itertools
 import math
-import os
-import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import vin
 from PIL import Image, ImageSequence
 
 from vin_doom import render
@@ -214,16 +212,7 @@ def test_record_episodes_with_any_callable_agent(in_tmp_cwd):
 
 
 def _vin(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    executable = shutil.which("vin") or str(Path(sys.executable).with_name("vin"))
-    return subprocess.run(
-        [executable, *args],
-        cwd=cwd,
-        env={**os.environ, "VIN_DOOM_WADS": str(WADS)},
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
+    return vin(*args, cwd=cwd, timeout=120, env={"VIN_DOOM_WADS": str(WADS)})
 
 
 @pytest.mark.engine

@@ -3,24 +3,10 @@
 from __future__ import annotations
 
 import csv
-import shutil
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 import torch
-
-
-def vin(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    executable = shutil.which("vin") or str(Path(sys.executable).with_name("vin"))
-    return subprocess.run(
-        [executable, *args], cwd=cwd, capture_output=True, text=True, timeout=300, check=False
-    )
-
-
-def error_lines(result: subprocess.CompletedProcess) -> list[str]:
-    return [line for line in result.stderr.splitlines() if line.startswith("error:")]
+from conftest import error_lines, vin
 
 
 @pytest.mark.engine
