@@ -26,7 +26,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from vin_doom.agents.models import ActorCritic, make_model
+from vin_doom.agents.models import ActorCritic, make_model, state_dict_differences
 from vin_doom.files import atomic_path
 
 FORMAT = "vin-doom/a2c-checkpoint"
@@ -148,14 +148,7 @@ def build_model(config: Mapping[str, Any]) -> ActorCritic:
 def load_model_state(model: nn.Module, state: Mapping[str, torch.Tensor], source: str) -> None:
     """``model.load_state_dict(state, strict=True)``, with a one-line `CheckpointError`
     naming missing, unexpected and mis-shaped keys when the state does not fit."""
-    own = model.state_dict()
-    missing = sorted(set(own) - set(state))
-    unexpected = sorted(set(state) - set(own))
-    mismatched = [
-        f"{k} {tuple(state[k].shape)} vs {tuple(own[k].shape)}"
-        for k in sorted(set(own) & set(state))
-        if tuple(state[k].shape) != tuple(own[k].shape)
-    ]
+    missing, unexpected, mismatched = state_dict_differences(model.state_dict(), state)
     if missing or unexpected or mismatched:
         problems = []
         if missing:

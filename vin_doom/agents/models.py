@@ -428,14 +428,9 @@ class TutorStudentNet(ActorCritic):
         does not fit (e.g. an ATS tutor, which has attention weights, into a TS model, or a
         tutor trained on a different frame stack).
         """
-        own = self.tutor.state_dict()
-        missing = sorted(set(own) - set(state_dict))
-        unexpected = sorted(set(state_dict) - set(own))
-        mismatched = [
-            f"{k}: {tuple(state_dict[k].shape)} vs {tuple(own[k].shape)}"
-            for k in sorted(set(own) & set(state_dict))
-            if tuple(state_dict[k].shape) != tuple(own[k].shape)
-        ]
+        missing, unexpected, mismatched = state_dict_differences(
+            self.tutor.state_dict(), state_dict
+        )
         if missing or unexpected or mismatched:
             kind = "ATS (with attention)" if self.uses_attention else "TS (no attention)"
             problems = []
@@ -447,6 +442,21 @@ class TutorStudentNet(ActorCritic):
                 problems.append(f"shape mismatches (given vs expected) {mismatched}")
             raise ValueError(f"tutor does not fit this {kind} model: " + "; ".join(problems))
         self.tutor.load_state_dict(dict(state_dict), strict=True)
+
+
+def state_dict_differences(
+    expected: Mapping[str, torch.Tensor], given: Mapping[str, torch.Tensor]
+) -> tuple[list[str], list[str], list[str]]:
+    """Why ``given`` does not load into a module whose state is ``expected``: the missing
+    keys, the unexpected keys, and ``"key: given-shape vs expected-shape"`` per mismatch."""
+    missing = sorted(set(expected) - set(given))
+    unexpected = sorted(set(given) - set(expected))
+    mismatched = [
+        f"{k}: {tuple(given[k].shape)} vs {tuple(expected[k].shape)}"
+        for k in sorted(set(expected) & set(given))
+        if tuple(given[k].shape) != tuple(expected[k].shape)
+    ]
+    return missing, unexpected, mismatched
 
 
 class ATSNet(TutorStudentNet):
