@@ -26,7 +26,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from vin_doom.agents.models import ActorCritic, make_model, state_dict_differences
+from vin_doom.agents.models import ActorCritic, make_model, state_dict_mismatch
 from vin_doom.files import atomic_path
 
 FORMAT = "vin-doom/a2c-checkpoint"
@@ -148,16 +148,9 @@ def build_model(config: Mapping[str, Any]) -> ActorCritic:
 def load_model_state(model: nn.Module, state: Mapping[str, torch.Tensor], source: str) -> None:
     """``model.load_state_dict(state, strict=True)``, with a one-line `CheckpointError`
     naming missing, unexpected and mis-shaped keys when the state does not fit."""
-    missing, unexpected, mismatched = state_dict_differences(model.state_dict(), state)
-    if missing or unexpected or mismatched:
-        problems = []
-        if missing:
-            problems.append(f"missing {_few(missing)}")
-        if unexpected:
-            problems.append(f"unexpected {_few(unexpected)}")
-        if mismatched:
-            problems.append(f"shapes differ (file vs model) {_few(mismatched)}")
-        raise CheckpointError(f"{source}: weights do not fit the model: " + "; ".join(problems))
+    problems = state_dict_mismatch(model.state_dict(), state)
+    if problems:
+        raise CheckpointError(f"{source}: weights do not fit the model: {problems}")
     model.load_state_dict(dict(state), strict=True)
 
 
@@ -182,8 +175,3 @@ def tutor_state(data: Mapping[str, Any]) -> dict[str, torch.Tensor]:
         )
     prefix = "tutor."
     return {k[len(prefix) :]: v for k, v in data["model_state"].items() if k.startswith(prefix)}
-
-
-def _few(items: list[str], limit: int = 4) -> str:
-    shown = ", ".join(items[:limit])
-    return f"[{shown}{f', ... {len(items) - limit} more' if len(items) > limit else ''}]"

@@ -428,27 +428,18 @@ class TutorStudentNet(ActorCritic):
         does not fit (e.g. an ATS tutor, which has attention weights, into a TS model, or a
         tutor trained on a different frame stack).
         """
-        missing, unexpected, mismatched = state_dict_differences(
-            self.tutor.state_dict(), state_dict
-        )
-        if missing or unexpected or mismatched:
+        problems = state_dict_mismatch(self.tutor.state_dict(), state_dict)
+        if problems:
             kind = "ATS (with attention)" if self.uses_attention else "TS (no attention)"
-            problems = []
-            if missing:
-                problems.append(f"missing keys {missing}")
-            if unexpected:
-                problems.append(f"unexpected keys {unexpected}")
-            if mismatched:
-                problems.append(f"shape mismatches (given vs expected) {mismatched}")
-            raise ValueError(f"tutor does not fit this {kind} model: " + "; ".join(problems))
+            raise ValueError(f"tutor does not fit this {kind} model: {problems}")
         self.tutor.load_state_dict(dict(state_dict), strict=True)
 
 
-def state_dict_differences(
-    expected: Mapping[str, torch.Tensor], given: Mapping[str, torch.Tensor]
-) -> tuple[list[str], list[str], list[str]]:
-    """Why ``given`` does not load into a module whose state is ``expected``: the missing
-    keys, the unexpected keys, and ``"key: given-shape vs expected-shape"`` per mismatch."""
+def state_dict_mismatch(
+    expected: Mapping[str, torch.Tensor], given: Mapping[str, torch.Tensor], limit: int = 4
+) -> str | None:
+    """Why ``given`` does not load into a module whose state is ``expected``, in one line
+    (missing keys, unexpected keys, shape mismatches; ``limit`` of each), or None if it fits."""
     missing = sorted(set(expected) - set(given))
     unexpected = sorted(set(given) - set(expected))
     mismatched = [
@@ -456,7 +447,21 @@ def state_dict_differences(
         for k in sorted(set(expected) & set(given))
         if tuple(given[k].shape) != tuple(expected[k].shape)
     ]
-    return missing, unexpected, mismatched
+
+    def few(items: list[str]) -> str:
+        more = f", ... {len(items) - limit} more" if len(items) > limit else ""
+        return f"[{', '.join(items[:limit])}{more}]"
+
+    problems = [
+        f"{label} {few(items)}"
+        for label, items in (
+            ("missing keys", missing),
+            ("unexpected keys", unexpected),
+            ("shape mismatches (given vs expected)", mismatched),
+        )
+        if items
+    ]
+    return "; ".join(problems) or None
 
 
 class ATSNet(TutorStudentNet):
