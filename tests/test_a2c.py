@@ -303,8 +303,8 @@ def test_config_derives_counts_and_refuses_bad_settings(tmp_path):
     assert "game frames" in A2CConfig.help("frames")
     with pytest.raises(ValueError, match="need a ts or ats model"):
         run(config(tmp_path, model="a2c", freeze_tutor=True))
-    with pytest.raises(ValueError, match="scene sets"):
-        run(config(tmp_path, scene="4bed-*"))
+    with pytest.raises(ValueError, match=r"scene set '5bed-\*'.*matches no scene"):
+        run(config(tmp_path, scene="5bed-*"))
     with pytest.raises(ValueError, match="unknown model"):
         run(config(tmp_path, model="ppo"))
 

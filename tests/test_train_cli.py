@@ -23,6 +23,11 @@ def test_train_then_eval_ats_on_1bed(tmp_path):
     with (run / "progress.csv").open() as file:
         rows = list(csv.DictReader(file))
     assert rows and int(rows[-1]["game_frames"]) == 2000 and float(rows[-1]["fps"]) > 0
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(run)).Reload()
+    assert {"charts/SPS", "losses/value_loss", "losses/entropy"} <= set(events.Tags()["scalars"])
+    assert events.Scalars("charts/SPS")[-1].step == 500  # agent steps, as CleanRL
     data = torch.load(run / "checkpoint.pt", weights_only=True)
     assert data["model"] == "ats" and data["update"] == 50
 

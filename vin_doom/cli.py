@@ -191,11 +191,16 @@ def train(
         int, typer.Option(help="Budget in game frames (agent steps x frame skip, all envs).", min=1)
     ] = 1_000_000,
     seed: Annotated[int, typer.Option(help="Seed of init, env resets and sampling.")] = 0,
-    envs: Annotated[int, typer.Option(help="Parallel envs (worker processes).", min=1)] = 2,
+    envs: Annotated[
+        int, typer.Option(help="Parallel envs (spread over one worker per core).", min=1)
+    ] = 2,
     steps: Annotated[
         int, typer.Option(help="n-step rollout per env and update (20: more frames/s).", min=1)
     ] = 5,
     lr: Annotated[float, typer.Option(help="Adam learning rate.")] = 7e-4,
+    shaping: Annotated[
+        float, typer.Option(help="Geodesic shaping weight (0: the paper's sparse reward).")
+    ] = 1.0,
     out: Annotated[
         Path | None, typer.Option(help="Run folder (default runs/<model>-<scene>-s<seed>).")
     ] = None,
@@ -223,6 +228,7 @@ def train(
         num_envs=envs,
         num_steps=steps,
         lr=lr,
+        shaping=shaping,
         out=str(out) if out else None,
         tutor=str(tutor) if tutor else None,
         freeze_tutor=freeze_tutor,
@@ -245,25 +251,192 @@ def train(
 
 @app.command("eval")
 def eval_command(
-    checkpoint: Annotated[Path, typer.Option(help="Checkpoint to evaluate (checkpoint.pt).")],
-    scene: Annotated[str, typer.Option(help="Scene to evaluate in.")] = "1bed",
-    episodes: Annotated[int, typer.Option(help="Episodes (seeds seed ... seed+n-1).", min=1)] = 100,
+    checkpoint: Annotated[
+        Path | None,
+        typer.Option(help="Checkpoint to evaluate (checkpoint.pt).", show_default=False),
+    ] = None,
+    scene: Annotated[
+        str | None, typer.Option(help="Scene to evaluate in (default 1bed).", show_default=False)
+    ] = None,
+    scenes: Annotated[
+        str | None,
+        typer.Option(
+            help="Scene set (4bed-1*, 1bed-01,1bed-02): a row per scene and all pooled.",
+            show_default=False,
+        ),
+    ] = None,
+    episodes: Annotated[
+        int,
+        typer.Option(help="Episodes, per scene with --scenes (seeds seed ... seed+n-1).", min=1),
+    ] = 100,
     seed: Annotated[int, typer.Option(help="Seed of the first episode.")] = 0,
     greedy: Annotated[bool, typer.Option(help="Most probable action instead of sampling.")] = False,
+    json_out: Annotated[
+        Path | None,
+        typer.Option("--json", help="Also write the result (per episode too) to this JSON file."),
+    ] = None,
+    transfer: Annotated[
+        str | None,
+        typer.Option(
+            help="Transfer experiment SOURCE:TARGET (2bed:1bed, 2bed+3bed:4bed; several "
+            "comma-separated): tutors trained in the source, the agents in the target.",
+            show_default=False,
+            rich_help_panel="Experiments",
+        ),
+    ] = None,
+    paper: Annotated[
+        bool,
+        typer.Option(
+            help="The four transfer pairs of the paper's Fig. 7.", rich_help_panel="Experiments"
+        ),
+    ] = False,
+    scratch: Annotated[
+        str | None,
+        typer.Option(
+            help="From-scratch experiment in these sets (1bed,2bed,3bed,4bed: Fig. 6).",
+            show_default=False,
+            rich_help_panel="Experiments",
+        ),
+    ] = None,
+    frames: Annotated[
+        int,
+        typer.Option(help="Game frames per run.", min=1, rich_help_panel="Experiments"),
+    ] = 500_000,
+    tutor_frames: Annotated[
+        int | None,
+        typer.Option(
+            help="Game frames per tutor run (default --frames).",
+            min=1,
+            show_default=False,
+            rich_help_panel="Experiments",
+        ),
+    ] = None,
+    seeds: Annotated[
+        int, typer.Option(help="Seeds per model.", min=1, rich_help_panel="Experiments")
+    ] = 3,
+    models: Annotated[
+        str, typer.Option(help="Models, comma-separated.", rich_help_panel="Experiments")
+    ] = "a2c,ts,ats",
+    envs: Annotated[
+        int, typer.Option(help="Env workers per run.", min=1, rich_help_panel="Experiments")
+    ] = 2,
+    steps: Annotated[
+        int, typer.Option(help="n-step rollout.", min=1, rich_help_panel="Experiments")
+    ] = 20,
+    jobs: Annotated[
+        int, typer.Option(help="Runs at a time.", min=1, rich_help_panel="Experiments")
+    ] = 1,
+    threshold: Annotated[
+        float,
+        typer.Option(
+            help="Success rate whose first crossing is reported (frames to threshold).",
+            rich_help_panel="Experiments",
+        ),
+    ] = 0.5,
+    freeze_tutor: Annotated[
+        bool,
+        typer.Option(help="Keep the tutors fixed in the target.", rich_help_panel="Experiments"),
+    ] = False,
+    runs: Annotated[
+        Path, typer.Option(help="Folder of runs and cached tutors.", rich_help_panel="Experiments")
+    ] = Path("runs"),
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            help="Experiment folder (default runs/transfer-2bed-1bed, runs/scratch-...).",
+            show_default=False,
+            rich_help_panel="Experiments",
+        ),
+    ] = None,
 ) -> None:
-    """Evaluate a checkpoint: success rate, SPL, reward and episode length with 95% CIs."""
+    """Evaluate a checkpoint (success rate, SPL, reward and episode length with 95% CIs), or
+    run the paper's experiments: --transfer, --paper, --scratch."""
     from rich.markup import escape
 
     from vin_doom.agents.checkpoint import CheckpointError
-    from vin_doom.agents.evaluate import evaluate, format_table
+    from vin_doom.agents.evaluate import (
+        evaluate,
+        evaluate_scenes,
+        format_scene_table,
+        format_table,
+        to_json,
+    )
+    from vin_doom.files import write_atomic
+    from vin_doom.scene import is_scene_set
 
+    def fail(message: str) -> None:  # one line however long: no wrapping, no markup
+        console.print(f"[red]error:[/red] {escape(message)}", highlight=False, soft_wrap=True)
+        raise typer.Exit(1)
+
+    experiments = [
+        name
+        for name, given in (("--transfer", transfer), ("--paper", paper), ("--scratch", scratch))
+        if given
+    ]
+    if len(experiments) > 1:
+        fail(f"{' and '.join(experiments)} exclude each other: run one experiment at a time")
+    if experiments:
+        if checkpoint is not None or scenes is not None:
+            fail(f"{experiments[0]} trains its own runs: drop --checkpoint and --scenes")
+        from vin_doom.experiments import PAPER_PAIRS, ExperimentConfig
+        from vin_doom.experiments import scratch as run_scratch
+        from vin_doom.experiments import transfer as run_transfer
+
+        config = ExperimentConfig(
+            frames=frames,
+            tutor_frames=tutor_frames or frames,
+            seeds=seeds,
+            models=tuple(m.strip() for m in models.split(",") if m.strip()),
+            num_envs=envs,
+            num_steps=steps,
+            freeze_tutor=freeze_tutor,
+            threshold=threshold,
+            eval_episodes=episodes,
+            jobs=jobs,
+            runs_dir=runs,
+        )
+
+        def say(message: str) -> None:
+            console.print(message, highlight=False)
+
+        try:
+            if scratch:
+                from vin_doom.experiments import parse_sets
+
+                folder = run_scratch(parse_sets(scratch), config, out, say=say)
+            else:
+                pairs = list(PAPER_PAIRS) if paper else [p.strip() for p in transfer.split(",")]
+                folder = run_transfer(pairs, config, out, say=say)
+        except (CheckpointError, ValueError, FileNotFoundError) as error:
+            fail(str(error))
+        except KeyboardInterrupt:
+            raise typer.Exit(130) from None
+        typer.echo((folder / "summary.md").read_text())
+        console.print(f"wrote {folder}/summary.md, summary.json, curves.png, success.png")
+        return
+    if checkpoint is None:
+        fail("give --checkpoint CKPT, or run an experiment with --transfer, --paper or --scratch")
+    if scene is not None and scenes is not None:
+        fail("--scene and --scenes exclude each other: name one scene or one scene set")
+    if scene is not None and is_scene_set(scene):
+        fail(f"--scene {scene!r} is a scene set; evaluate a set with --scenes")
+    if json_out is not None and not json_out.parent.is_dir():
+        fail(f"--json {json_out}: no folder {json_out.parent}")  # before, not after, the work
     try:
-        result = evaluate(checkpoint, scene, episodes, seed, greedy=greedy)
+        if scenes is not None:
+            result = evaluate_scenes(checkpoint, scenes, episodes, seed, greedy=greedy)
+        else:
+            result = evaluate(checkpoint, scene or "1bed", episodes, seed, greedy=greedy)
     except (CheckpointError, ValueError, FileNotFoundError) as error:
-        console.print(f"[red]error:[/red] {escape(str(error))}", highlight=False, soft_wrap=True)
-        raise typer.Exit(1) from None
-    for line in format_table(result):
+        fail(str(error))
+    for line in (format_scene_table if scenes is not None else format_table)(result):
         typer.echo(line)
+    if json_out is not None:
+        try:
+            write_atomic(json_out, to_json(result))
+        except OSError as error:
+            fail(f"--json {json_out}: {error}")
+        console.print(f"wrote {json_out}", highlight=False)
 
 
 if __name__ == "__main__":

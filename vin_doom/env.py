@@ -20,6 +20,7 @@ import gymnasium as gym
 import numpy as np
 import vizdoom as vzd
 from gymnasium import spaces
+from scipy import ndimage
 
 from vin_doom.engine import Engine, EngineCrashedError
 from vin_doom.geometry import wall_loops
@@ -70,6 +71,8 @@ class VinEnv(gym.Env):
     min_start_distance: geodesic map units between a random start and the goal.
     success_reward, living_reward: reward on arrival, and per tic elsewhere.
     shaping: weight of the potential-based geodesic shaping term (0 = sparse).
+    shaping_gamma: the shaping's discount; 1 (default) makes it the plain decrease of the
+        geodesic distance, which sums over an episode to ``c * (d_start - d_end) / 128``.
     max_episode_steps: truncation; default the authors' 2100 tics.
     """
 
@@ -87,7 +90,7 @@ class VinEnv(gym.Env):
         success_reward: float = SUCCESS_REWARD,
         living_reward: float = LIVING_REWARD_PER_TIC,
         shaping: float = 0.0,
-        shaping_gamma: float = 0.99,
+        shaping_gamma: float = 1.0,
         max_episode_steps: int | None = None,
         render_mode: str | None = None,
         wads_dir: Path | None = None,
@@ -193,8 +196,14 @@ class VinEnv(gym.Env):
         goal_cell = self._grid.cell_at(*goal)
         reachable[goal_cell] = True
         self._distance = geodesic_distance(reachable, goal_cell, self._grid.cell)
+        finite = np.isfinite(self._distance)
+        # The player's centre can sit in a cell the clearance test rejected (it slid along a
+        # wall, or the grid's 8-unit quantisation): such a cell reads its nearest finite
+        # neighbour, so the distance (and the shaping reward) is never inf.
+        _, nearest = ndimage.distance_transform_edt(~finite, return_indices=True)
+        self._distance_everywhere = self._distance[tuple(nearest)]
         far = self._start_room & (self._distance >= self.min_start_distance)
-        self._start_cells = np.argwhere(far & np.isfinite(self._distance))
+        self._start_cells = np.argwhere(far & finite)
         if len(self._start_cells) == 0:
             raise ValueError(f"no start cell {self.min_start_distance} units from the goal")
 
@@ -350,8 +359,9 @@ class VinEnv(gym.Env):
 
     def _geodesic(self, x: float, y: float) -> float:
         row, col = self._grid.cell_at(x, y)
-        inside = 0 <= row < self._grid.shape[0] and 0 <= col < self._grid.shape[1]
-        return float(self._distance[row, col]) if inside else float("inf")
+        row = min(max(row, 0), self._grid.shape[0] - 1)
+        col = min(max(col, 0), self._grid.shape[1] - 1)
+        return float(self._distance_everywhere[row, col])
 
     def _ring_point(self, x: float, y: float) -> tuple[float, float]:
         """Where the walk from (x, y) towards the goal meets the success ring."""

@@ -4,10 +4,15 @@ Names are resolved in a wads folder (argument, ``$VIN_DOOM_WADS``, ``./wads``,
 then the repository's own ``wads/``), through the aliases of its
 ``index.json`` (``1bed`` -> ``1bed-01``). A name that is not built but has a
 plan in the matching ``plans/`` folder is built on the spot.
+
+A *scene set* (``4bed-*``, ``4bed-0[1-5]``, ``1bed-01,1bed-02``) names several
+scenes at once, for training over many plans and evaluating on held-out ones:
+`resolve_scenes` turns it into scene names.
 """
 
 from __future__ import annotations
 
+import fnmatch
 import json
 import os
 from dataclasses import dataclass
@@ -44,14 +49,63 @@ def default_wads_dirs() -> list[Path]:
     return candidates
 
 
-def list_scenes(wads_dir: Path | None = None) -> dict[str, str]:
-    """Every scene and alias in the first wads folder that has an index: name -> scene."""
+def _index_file(wads_dir: Path | None = None) -> Path | None:
+    """The index of the first wads folder that has one."""
     for folder in [wads_dir] if wads_dir else default_wads_dirs():
         index = Path(folder) / INDEX_FILE
         if index.is_file():
-            data = json.loads(index.read_text())
-            return {**{s: s for s in data["scenes"]}, **data.get("aliases", {})}
-    return {}
+            return index
+    return None
+
+
+def list_scenes(wads_dir: Path | None = None) -> dict[str, str]:
+    """Every scene and alias in the first wads folder that has an index: name -> scene."""
+    index = _index_file(wads_dir)
+    if index is None:
+        return {}
+    data = json.loads(index.read_text())
+    return {**{s: s for s in data["scenes"]}, **data.get("aliases", {})}
+
+
+#: Characters that make a scene argument a set: a list separator or an fnmatch glob.
+SET_CHARACTERS = ",*?["
+
+
+def is_scene_set(name: str | Path) -> bool:
+    """True if ``name`` is a scene set (a comma list or a glob), not one scene or path."""
+    return isinstance(name, str) and any(c in name for c in SET_CHARACTERS)
+
+
+def resolve_scenes(pattern: str, wads_dir: Path | None = None) -> list[str]:
+    """The scene names of ``pattern``: comma-separated names and fnmatch globs.
+
+    Globs match the scene names of the index (``4bed-*``, never the aliases, so a set
+    holds each plan once); a plain name, alias or path stays as it is (`load_scene`
+    resolves it later, and may build it). Sorted and de-duplicated, so the same set is
+    the same list whatever order it was written in. A glob that matches nothing raises
+    `SceneNotFoundError` (a typo would otherwise silently shrink the set).
+    """
+    parts = [part.strip() for part in str(pattern).split(",")]
+    if not any(parts):
+        raise ValueError(f"scene set {pattern!r} names no scene")
+    index = list_scenes(wads_dir)
+    scenes = sorted(name for name, scene in index.items() if name == scene)
+    found: set[str] = set()
+    for part in filter(None, parts):
+        if not any(c in part for c in "*?["):
+            found.add(part)
+            continue
+        matches = [name for name in scenes if fnmatch.fnmatchcase(name, part)]
+        if not matches:
+            index_file = _index_file(wads_dir)
+            where = (
+                f"{index_file} ({len(scenes)} scenes: {scenes[0]} ... {scenes[-1]})"
+                if index_file and scenes
+                else f"{wads_dir or 'the wads folders'} (no {INDEX_FILE} with scenes)"
+            )
+            raise SceneNotFoundError(f"scene pattern {part!r} matches no scene in {where}")
+        found.update(matches)
+    return sorted(found)
 
 
 def load_scene(name: str | Path, *, wads_dir: Path | None = None) -> Scene:

@@ -82,7 +82,7 @@ CSV_FIELDS = (
     "grad_norm",
 )
 #: Config fields that may differ between a checkpoint and the run that resumes it.
-RESUMABLE_CHANGES = ("frames", "out", "log_every")
+RESUMABLE_CHANGES = ("frames", "out", "log_every", "torch_threads")
 
 
 def _help(default: Any, text: str) -> Any:
@@ -98,7 +98,7 @@ class A2CConfig:
     frames: int = _help(
         1_000_000, "Budget in game frames (= agent steps x frame skip, summed over envs)."
     )
-    num_envs: int = _help(2, "Parallel envs (one worker process each).")
+    num_envs: int = _help(2, "Parallel envs (spread over one worker process per core).")
     num_steps: int = _help(
         5, "n of the n-step rollout per env and update (A2C: 5; 20 gives more frames/s on CPU)."
     )
@@ -109,9 +109,18 @@ class A2CConfig:
     vf_coef: float = _help(0.5, "Value loss weight.")
     max_grad_norm: float = _help(0.5, "Gradient norm clip.")
     frame_skip: int = _help(4, "Game frames (tics) per agent step.")
+    shaping: float = _help(
+        1.0,
+        "Weight of the env's potential-based geodesic shaping (0: the paper's sparse reward).",
+    )
     frame_size: int = _help(84, "Height and width of the grayscale frames.")
     stack: int = _help(4, "Frames stacked into one observation.")
     seed: int = _help(0, "Seed of the model init, the env resets and the action sampling.")
+    torch_threads: int = _help(
+        1,
+        "torch's intra-op threads. 1: the env workers own the other cores, and torch's spinning "
+        "threads on a busy core made one forward pass 50x slower here.",
+    )
     tutor: str | None = _help(None, "TS/ATS checkpoint whose tutor to load (ts/ats only).")
     freeze_tutor: bool = _help(False, "Keep the tutor's weights fixed (ts/ats only).")
     out: str | None = _help(None, "Run folder; default runs/<model>-<scene>-s<seed>.")
@@ -149,17 +158,28 @@ class A2CConfig:
         """Raise ValueError for settings that cannot train."""
         if self.model not in ("a2c", "ts", "ats"):
             raise ValueError(f"unknown model {self.model!r}; choose a2c, ts or ats")
-        for name in ("frames", "num_envs", "num_steps", "frame_skip", "frame_size", "stack"):
+        for name in (
+            "frames",
+            "num_envs",
+            "num_steps",
+            "frame_skip",
+            "frame_size",
+            "stack",
+            "torch_threads",
+        ):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1")
         if self.checkpoint_every < 1 or self.log_every < 1:
             raise ValueError("checkpoint_every and log_every must be >= 1")
         if (self.tutor or self.freeze_tutor) and self.model == "a2c":
             raise ValueError("--tutor and --freeze-tutor need a ts or ats model (a2c has no tutor)")
-        if any(c in self.scene for c in "*?["):
-            raise ValueError(
-                f"scene sets ({self.scene!r}) are not supported yet; name one scene (4bed-07)"
-            )
+        from vin_doom.scene import SceneNotFoundError, is_scene_set, resolve_scenes
+
+        if is_scene_set(self.scene):  # fail now, not in the env workers
+            try:
+                resolve_scenes(self.scene)
+            except (SceneNotFoundError, ValueError) as error:
+                raise ValueError(f"scene set {self.scene!r}: {error}") from None
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -191,6 +211,7 @@ def make_training_envs(config: A2CConfig) -> VectorEnv:
         size=(config.frame_size, config.frame_size),
         stack=config.stack,
         frame_skip=config.frame_skip,
+        shaping=config.shaping,
     )
 
 
@@ -244,6 +265,7 @@ def train(
     `make_training_envs`). Ctrl-C saves a checkpoint, closes the envs and re-raises.
     """
     config.check()
+    torch.set_num_threads(config.torch_threads)
     run_dir = config.run_dir
     checkpoint_path = run_dir / CHECKPOINT_NAME
     progress_path = run_dir / PROGRESS_NAME
@@ -256,7 +278,7 @@ def train(
     recent: deque[list[float]] = deque(maxlen=RECENT_EPISODES)  # return, length, success, spl
     if resume:
         data = load_checkpoint(checkpoint_path)
-        _check_resumable(data["config"], config, checkpoint_path)
+        check_resumable(data["config"], config, checkpoint_path)
         load_model_state(model, data["model_state"], str(checkpoint_path))
     else:
         if checkpoint_path.exists():
@@ -315,7 +337,6 @@ def train(
         _check_envs(envs, n, obs_shape)
         run_dir.mkdir(parents=True, exist_ok=True)
         _prepare_progress_csv(progress_path, keep_until=start_update if resume else None)
-        say("tensorboard is not installed: logging to progress.csv only" if not _HAS_TB else "")
         writer = _tensorboard(run_dir, config)
         # Rollout storage, preallocated: (num_steps, num_envs, ...).
         obs = torch.zeros((t_max, n, *obs_shape), dtype=torch.uint8)
@@ -431,7 +452,9 @@ def train(
 # -- helpers of the loop ------------------------------------------------------------------
 
 
-def _check_resumable(saved: dict[str, Any], config: A2CConfig, path: Path) -> None:
+def check_resumable(saved: dict[str, Any], config: A2CConfig, path: Path) -> None:
+    """Raise CheckpointError if the checkpoint at ``path`` (its ``saved`` config) was trained
+    with settings other than ``config``'s, `RESUMABLE_CHANGES` apart."""
     current = config.as_dict()
     for key, value in current.items():
         if key in RESUMABLE_CHANGES or saved.get(key) == value:
@@ -498,13 +521,6 @@ def _append_row(path: Path, row: dict[str, float]) -> None:
         csv.DictWriter(file, CSV_FIELDS).writerow(row)
 
 
-try:  # TensorBoard is optional: CSV always, event files only when it is installed
-    import tensorboard  # noqa: F401
-
-    _HAS_TB = True
-except ImportError:
-    _HAS_TB = False
-
 #: progress.csv column -> TensorBoard tag (the same tags for every agent, CleanRL's).
 TB_TAGS = {
     "episodic_return": "charts/episodic_return",
@@ -522,9 +538,7 @@ TB_TAGS = {
 
 
 def _tensorboard(run_dir: Path, config: A2CConfig) -> Any:
-    if not _HAS_TB:
-        return None
-    from torch.utils.tensorboard import SummaryWriter
+    from torch.utils.tensorboard import SummaryWriter  # imports tensorboard: seconds, not at import
 
     writer = SummaryWriter(str(run_dir))
     table = "\n".join(f"|{k}|{v}|" for k, v in config.as_dict().items())

@@ -9,6 +9,9 @@ as stochastic policies and the paper reports no greedy evaluation; an argmax pol
 memoryless (frame-stack) agent can lock into a turning loop in a spot where its sampled
 policy recovers. ``greedy=True`` takes the most probable action instead.
 
+`evaluate_scenes` runs `evaluate` on each scene of a scene set (``4bed-1*``: plans held
+out of training, for generalisation), the same episodes per scene, and pools them.
+
 Intervals: Wilson score for the success rate (a proportion, sensible at 0 and 1 and for
 few episodes), normal ``mean +- 1.96 * sd / sqrt(n)`` for SPL (clipped to [0, 1]), reward
 and length (NaN for fewer than two episodes).
@@ -16,6 +19,7 @@ and length (NaN for fewer than two episodes).
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -77,7 +81,25 @@ def evaluate(
         raise ValueError("episodes must be >= 1")
     data = load_checkpoint(Path(checkpoint))
     model = model_from_checkpoint(data)
+    return _evaluate_model(checkpoint, data, model, scene, episodes, seed, greedy, make_env)
+
+
+def _evaluate_model(
+    checkpoint: Path,
+    data: dict[str, Any],
+    model: torch.nn.Module,
+    scene: str,
+    episodes: int,
+    seed: int,
+    greedy: bool,
+    make_env: Callable[[dict[str, Any], str], gym.Env] | None,
+) -> dict[str, Any]:
+    """`evaluate` with the checkpoint already loaded (`evaluate_scenes` loads it once:
+    building a model costs seconds of weight initialisation)."""
     config = data["config"]
+    # One env in this process, its engine in another: one torch thread is fastest, and
+    # torch's spinning threads on a busy core made a forward pass 50x slower here.
+    torch.set_num_threads(1)
     env = (make_env or _training_env)(config, scene)
     generator = torch.Generator().manual_seed(seed)
     per_episode = []
@@ -154,3 +176,86 @@ def format_table(result: dict[str, Any]) -> list[str]:
         ci = "" if math.isnan(m["low"]) else f"[{m['low']:.3f}, {m['high']:.3f}]"
         lines.append(f"{label:<14}{m['mean']:>10.3f}{ci:>22}")
     return lines
+
+
+def evaluate_scenes(
+    checkpoint: Path,
+    pattern: str,
+    episodes_per_scene: int,
+    seed: int = 0,
+    *,
+    greedy: bool = False,
+    make_env: Callable[[dict[str, Any], str], gym.Env] | None = None,
+) -> dict[str, Any]:
+    """`evaluate` on each scene of ``pattern`` (see `vin_doom.scene.resolve_scenes`).
+
+    Every scene gets the same episodes and seeds, so scenes compare on equal terms. The
+    checkpoint is loaded once and each scene's env is closed before the next one starts.
+    Returns ``{"checkpoint", "model", "pattern", "scenes", "episodes_per_scene",
+    "episodes", "greedy", "success_rate", "spl", "per_scene"}``: ``per_scene`` maps each
+    scene to its `evaluate` result; ``success_rate`` (Wilson CI) and ``spl`` pool every
+    episode of every scene.
+    """
+    from vin_doom.scene import resolve_scenes
+
+    if episodes_per_scene < 1:
+        raise ValueError("episodes must be >= 1")
+    scenes = resolve_scenes(pattern)
+    data = load_checkpoint(Path(checkpoint))
+    model = model_from_checkpoint(data)
+    per_scene = {
+        scene: _evaluate_model(
+            checkpoint, data, model, scene, episodes_per_scene, seed, greedy, make_env
+        )
+        for scene in scenes
+    }
+    episodes = [e for result in per_scene.values() for e in result["per_episode"]]
+    successes = sum(e["success"] for e in episodes)
+    spls = np.array([e["spl"] for e in episodes], dtype=float)
+    low, high = normal_interval(spls)
+    return {
+        "checkpoint": str(checkpoint),
+        "model": next(iter(per_scene.values()))["model"],
+        "pattern": pattern,
+        "scenes": scenes,
+        "episodes_per_scene": episodes_per_scene,
+        "episodes": len(episodes),
+        "greedy": greedy,
+        "success_rate": _estimate(
+            successes / len(episodes), wilson_interval(successes, len(episodes))
+        ),
+        "spl": _estimate(spls.mean(), (max(low, 0.0), min(high, 1.0))),
+        "per_scene": per_scene,
+    }
+
+
+def format_scene_table(result: dict[str, Any]) -> list[str]:
+    """An `evaluate_scenes` result as aligned lines: one row per scene, then ``all``."""
+    width = max(len("scene"), *(len(s) for s in result["scenes"]))
+    lines = [
+        f"{result['model']} on {result['pattern']}: {len(result['scenes'])} scenes x "
+        f"{result['episodes_per_scene']} episodes, "
+        f"{'greedy' if result['greedy'] else 'sampled'} actions",
+        f"{'scene':<{width}}{'success':>10}{'95% CI':>18}{'SPL':>8}",
+    ]
+    rows = [(scene, r) for scene, r in result["per_scene"].items()] + [("all", result)]
+    for name, r in rows:
+        rate = r["success_rate"]
+        ci = f"[{rate['low']:.3f}, {rate['high']:.3f}]"
+        lines.append(f"{name:<{width}}{rate['mean']:>10.3f}{ci:>18}{r['spl']['mean']:>8.3f}")
+    return lines
+
+
+def to_json(result: dict[str, Any]) -> str:
+    """A result as strict JSON: NaN (an interval of one episode) becomes null."""
+
+    def clean(value: Any) -> Any:
+        if isinstance(value, dict):
+            return {k: clean(v) for k, v in value.items()}
+        if isinstance(value, (list, tuple)):
+            return [clean(v) for v in value]
+        if isinstance(value, float) and not math.isfinite(value):
+            return None
+        return value
+
+    return json.dumps(clean(result), indent=1, allow_nan=False) + "\n"

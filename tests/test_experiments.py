@@ -1,0 +1,139 @@
+"""The experiments' plans of runs (pure) and a real tiny transfer and from-scratch run."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from vin_doom.experiments import (
+    ExperimentConfig,
+    parse_pair,
+    parse_sets,
+    run_one,
+    scratch,
+    source_scene,
+    transfer,
+    transfer_specs,
+    tutor_spec,
+)
+
+
+def test_parse_pair() -> None:
+    assert parse_pair("2bed:1bed") == (("2bed",), "1bed")
+    assert parse_pair("2bed+3bed:4bed") == (("2bed", "3bed"), "4bed")
+    for bad in ("2bed", "2bed:", ":1bed", "2bed:1bed:3bed", "5bed:1bed", "1bed:1bed"):
+        with pytest.raises(ValueError, match="transfer pair"):
+            parse_pair(bad)
+
+
+def test_parse_sets() -> None:
+    assert parse_sets("1bed, 4bed") == ("1bed", "4bed")
+    with pytest.raises(ValueError, match="choose from"):
+        parse_sets("1bed,6bed")
+
+
+def test_transfer_plan_shares_one_cached_tutor_per_model(tmp_path: Path) -> None:
+    config = ExperimentConfig(seeds=2, runs_dir=tmp_path, tutor_frames=1000)
+    specs = transfer_specs("2bed:1bed", config, tmp_path / "t")
+    assert [(s.model, s.seed) for s in specs] == [
+        ("a2c", 0), ("a2c", 1), ("ts", 0), ("ts", 1), ("ats", 0), ("ats", 1)
+    ]  # fmt: skip
+    assert all(s.scene == "1bed-01" for s in specs)
+    assert [s.tutor for s in specs if s.model == "a2c"] == [None, None]
+    ats_tutor = tutor_spec("ats", ("2bed",), config)
+    assert {s.tutor for s in specs if s.model == "ats"} == {ats_tutor.out / "checkpoint.pt"}
+    assert ats_tutor.scene == "2bed-01" and ats_tutor.out.name == "ats-2bed-f1000"
+    assert source_scene(("2bed", "3bed")) == "2bed-01,3bed-01"
+
+
+def test_config_rejects_nonsense() -> None:
+    for bad in ({"models": ("a2c", "dqn")}, {"seeds": 0}, {"threshold": 1.5}):
+        with pytest.raises(ValueError):
+            ExperimentConfig(**bad).check()
+
+
+TINY = dict(frames=160, tutor_frames=160, seeds=1, num_envs=1, num_steps=5, eval_episodes=1)
+
+
+@pytest.mark.engine
+def test_tiny_transfer_writes_every_output_and_reuses_runs(tmp_path: Path) -> None:
+    config = ExperimentConfig(**TINY, runs_dir=tmp_path)
+    out = transfer(["2bed:1bed"], config)
+    assert out == tmp_path / "transfer-2bed-1bed"
+    for name in ("curves.png", "success.png", "summary.md", "summary.json"):
+        assert (out / name).stat().st_size > 0
+    summary = json.loads((out / "summary.json").read_text())
+    panel = summary["panels"]["2bed:1bed"]
+    assert set(panel["models"]) == {"a2c", "ts", "ats"}
+    assert panel["models"]["ats"]["runs"][0]["eval_episodes"] == 1
+    assert (tmp_path / "tutors" / "ats-2bed-f160" / "checkpoint.pt").is_file()
+    for model in ("a2c", "ts", "ats"):
+        assert (out / f"{model}-s0" / "progress.csv").is_file()
+    # A second call finds every run finished: nothing is trained again.
+    stamps = {p: p.stat().st_mtime_ns for p in out.glob("*/checkpoint.pt")}
+    transfer(["2bed:1bed"], config)
+    assert stamps == {p: p.stat().st_mtime_ns for p in out.glob("*/checkpoint.pt")}
+
+
+@pytest.mark.engine
+def test_run_with_other_settings_in_the_folder_is_refused(tmp_path: Path) -> None:
+    config = ExperimentConfig(**TINY, runs_dir=tmp_path)
+    spec = tutor_spec("a2c", ("1bed",), config)
+    run_one(spec, config)
+    changed = ExperimentConfig(**{**TINY, "num_steps": 4}, runs_dir=tmp_path)
+    with pytest.raises(Exception, match="num_steps"):
+        run_one(spec, changed)
+
+
+@pytest.mark.engine
+def test_tiny_scratch_two_sets_two_jobs(tmp_path: Path) -> None:
+    config = ExperimentConfig(**{**TINY, "jobs": 2, "models": ("a2c", "ats")}, runs_dir=tmp_path)
+    out = scratch(["1bed", "2bed"], config)
+    summary = json.loads((out / "summary.json").read_text())
+    assert list(summary["panels"]) == ["1bed", "2bed"]
+    assert (out / "2bed" / "ats-s0" / "eval.json").is_file()
+    assert "## 2bed" in (out / "summary.md").read_text()
+
+
+@pytest.mark.engine
+def test_cli_paper_transfer_at_a_tiny_budget(tmp_path: Path) -> None:
+    from conftest import vin
+
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    result = vin(
+        "eval", "--paper", "--frames", "160", "--seeds", "1", "--envs", "1", "--steps", "5",
+        "--episodes", "1", "--models", "a2c,ats", "--runs", str(tmp_path / "runs"), cwd=cwd,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    out = tmp_path / "runs" / "transfer-paper"
+    summary = json.loads((out / "summary.json").read_text())
+    assert list(summary["panels"]) == ["2bed:1bed", "2bed:4bed", "3bed:1bed", "3bed:4bed"]
+    assert (out / "3bed-4bed" / "ats-s0" / "eval.json").is_file()
+    assert sorted(p.name for p in (tmp_path / "runs" / "tutors").iterdir()) == [
+        "ats-2bed-f160",
+        "ats-3bed-f160",
+    ]  # one tutor per source, shared by both of its pairs
+    assert "## 3bed:4bed" in result.stdout
+    assert list(cwd.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--transfer", "5bed:1bed"], "'5bed' is not one of"),
+        (["--transfer", "2bed:1bed", "--scratch", "1bed"], "exclude each other"),
+        (["--scratch", "1bed,9bed"], "choose from"),
+        (["--transfer", "2bed:1bed", "--models", "a2c,dqn"], "models must be"),
+        ([], "give --checkpoint"),
+    ],
+)
+def test_cli_experiment_errors_are_one_line(tmp_path: Path, args: list[str], message: str) -> None:
+    from conftest import error_lines, vin
+
+    result = vin("eval", *args, "--runs", str(tmp_path / "runs"), cwd=tmp_path)
+    assert result.returncode == 1
+    assert error_lines(result) == [result.stderr.strip()] and message in result.stderr
+    assert not (tmp_path / "runs").exists()

@@ -1,0 +1,328 @@
+"""The paper's experiments (Section 5): training from scratch (Fig. 6) and transfer (Fig. 7).
+
+Transfer ``SOURCE:TARGET`` (``2bed:1bed``; ``2bed+3bed:4bed`` for two sources), the
+protocol of Sec. 5.2.2: the tutors of TS and ATS are trained in the source maze(s), then
+each agent is trained in the target maze, TS and ATS starting from their tutor (fine-tuned,
+or frozen with ``freeze_tutor``) and A2C from scratch, the baseline. From scratch ``SET``:
+the three agents trained in the set's test maze. A set's maze is its canonical scene
+(``1bed`` -> ``1bed-01``); the paper's test mazes are one per set too.
+
+Choices the paper leaves open (each a field of `ExperimentConfig`):
+
+- One tutor per model and source, trained with seed 0 and shared by every seed of the target
+  runs: the spread over seeds is then the spread of the fine-tuning, not of the tutor.
+- Tutors are cached under ``<runs>/tutors/<model>-<source>-f<frames>/`` and reused by every
+  experiment that needs the same tutor; a run folder that already holds a finished run of
+  the same settings is reused, an unfinished one is resumed (`vin_doom.agents.a2c.train`).
+- Each run is evaluated after training on ``eval_episodes`` episodes whose starts come from
+  one seed shared by all runs (paired comparison).
+
+Runs go through a process pool of ``jobs`` workers (each run starts its own ``num_envs``
+env workers): ``jobs=1, num_envs=2`` keeps the two cores of a laptop busy with one run.
+Outputs land in the experiment folder: one folder per run (``progress.csv``,
+``checkpoint.pt``, ``eval.json``), ``curves.png`` (reward) and ``success.png`` (success
+rate), ``summary.json`` and ``summary.md`` (`vin_doom.results`).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import json
+import multiprocessing
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from vin_doom.agents.a2c import A2CConfig, check_resumable, train
+from vin_doom.agents.checkpoint import CHECKPOINT_NAME, load_checkpoint
+from vin_doom.agents.evaluate import evaluate
+from vin_doom.files import write_atomic
+from vin_doom.results import (
+    EVAL_NAME,
+    plot_panels,
+    summarize_panel,
+    summary_markdown,
+)
+from vin_doom.scene import list_scenes
+
+MODELS = ("a2c", "ts", "ats")
+TUTORED = ("ts", "ats")
+#: The four transfer pairs of the paper's Fig. 7.
+PAPER_PAIRS = ("2bed:1bed", "2bed:4bed", "3bed:1bed", "3bed:4bed")
+SETS = ("1bed", "2bed", "3bed", "4bed")
+#: Seed of the evaluation episodes' starts, the same for every run.
+EVAL_SEED = 100_000
+
+
+@dataclass
+class ExperimentConfig:
+    """Budget and settings shared by every run of an experiment."""
+
+    frames: int = 500_000
+    tutor_frames: int = 500_000
+    seeds: int = 3
+    models: tuple[str, ...] = MODELS
+    num_envs: int = 2
+    num_steps: int = 20
+    lr: float = 7e-4
+    shaping: float = 1.0
+    freeze_tutor: bool = False
+    threshold: float = 0.5
+    eval_episodes: int = 50
+    jobs: int = 1
+    runs_dir: Path = field(default_factory=lambda: Path("runs"))
+
+    def check(self) -> None:
+        unknown = set(self.models) - set(MODELS)
+        if unknown or not self.models:
+            raise ValueError(f"models must be a non-empty subset of {', '.join(MODELS)}")
+        for name in ("frames", "tutor_frames", "seeds", "num_envs", "num_steps", "jobs"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1")
+        if self.eval_episodes < 0:
+            raise ValueError("eval_episodes must be >= 0")
+        if not 0 < self.threshold <= 1:
+            raise ValueError("threshold must be in (0, 1]")
+
+    def settings(self) -> dict[str, Any]:
+        data = dataclasses.asdict(self)
+        data["models"] = ",".join(self.models)
+        data["runs_dir"] = str(self.runs_dir)
+        return data
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One training run (and its evaluation): a `vin train` plus `vin eval`."""
+
+    model: str
+    scene: str
+    seed: int
+    frames: int
+    out: Path
+    tutor: Path | None = None
+    eval_scene: str | None = None
+
+    def train_config(self, config: ExperimentConfig) -> A2CConfig:
+        return A2CConfig(
+            model=self.model,
+            scene=self.scene,
+            frames=self.frames,
+            num_envs=config.num_envs,
+            num_steps=config.num_steps,
+            lr=config.lr,
+            shaping=config.shaping,
+            seed=self.seed,
+            tutor=str(self.tutor) if self.tutor else None,
+            freeze_tutor=config.freeze_tutor and self.tutor is not None,
+            out=str(self.out),
+        )
+
+
+# -- names --------------------------------------------------------------------------------
+
+
+def parse_pair(pair: str) -> tuple[tuple[str, ...], str]:
+    """``"2bed+3bed:4bed"`` -> ``(("2bed", "3bed"), "4bed")``; ValueError when malformed."""
+    source, sep, target = pair.partition(":")
+    sources = tuple(s for s in source.split("+") if s)
+    if not sep or not sources or not target or ":" in target:
+        raise ValueError(f"transfer pair {pair!r}: expected SOURCE:TARGET such as 2bed:1bed")
+    for name in (*sources, target):
+        if name not in SETS:
+            raise ValueError(f"transfer pair {pair!r}: {name!r} is not one of {', '.join(SETS)}")
+    if target in sources:
+        raise ValueError(f"transfer pair {pair!r}: the target is also a source")
+    return sources, target
+
+
+def parse_sets(text: str) -> tuple[str, ...]:
+    """``"1bed,2bed"`` -> ``("1bed", "2bed")``; ValueError for an unknown set."""
+    sets = tuple(s.strip() for s in text.split(",") if s.strip())
+    bad = [s for s in sets if s not in SETS]
+    if bad or not sets:
+        raise ValueError(f"sets {text!r}: choose from {', '.join(SETS)}")
+    return sets
+
+
+def maze(set_name: str) -> str:
+    """The scene a set's experiments run in: its canonical scene (``1bed`` -> ``1bed-01``)."""
+    return list_scenes().get(set_name, f"{set_name}-01")
+
+
+def source_scene(sources: Sequence[str]) -> str:
+    """One source maze, or a scene set of several (one drawn per episode)."""
+    return ",".join(maze(s) for s in sources)
+
+
+# -- plans of runs --------------------------------------------------------------------------
+
+
+def tutor_spec(model: str, sources: Sequence[str], config: ExperimentConfig) -> RunSpec:
+    name = f"{model}-{'+'.join(sources)}-f{config.tutor_frames}"
+    return RunSpec(
+        model=model,
+        scene=source_scene(sources),
+        seed=0,
+        frames=config.tutor_frames,
+        out=config.runs_dir / "tutors" / name,
+    )
+
+
+def transfer_specs(pair: str, config: ExperimentConfig, out: Path) -> list[RunSpec]:
+    """The target runs of one transfer pair (tutors: `tutor_spec`)."""
+    sources, target = parse_pair(pair)
+    specs = []
+    for model in config.models:
+        tutor = None
+        if model in TUTORED:
+            tutor = tutor_spec(model, sources, config).out / CHECKPOINT_NAME
+        for seed in range(config.seeds):
+            specs.append(
+                RunSpec(model, maze(target), seed, config.frames, out / f"{model}-s{seed}", tutor)
+            )
+    return specs
+
+
+def scratch_specs(set_name: str, config: ExperimentConfig, out: Path) -> list[RunSpec]:
+    return [
+        RunSpec(model, maze(set_name), seed, config.frames, out / f"{model}-s{seed}")
+        for model in config.models
+        for seed in range(config.seeds)
+    ]
+
+
+# -- running ------------------------------------------------------------------------------
+
+
+def run_one(spec: RunSpec, config: ExperimentConfig, progress: bool = False) -> Path:
+    """Train ``spec`` unless its folder holds that run finished; then evaluate it once."""
+    train_config = spec.train_config(config)
+    checkpoint = spec.out / CHECKPOINT_NAME
+    if not checkpoint.exists():
+        train(train_config, progress=progress)
+    else:
+        data = load_checkpoint(checkpoint)
+        check_resumable(data["config"], train_config, checkpoint)
+        if int(data["update"]) < train_config.num_updates:
+            train(train_config, resume=True, progress=progress)
+            (spec.out / EVAL_NAME).unlink(missing_ok=True)  # it evaluated an older model
+    evaluation = spec.out / EVAL_NAME
+    if config.eval_episodes and not evaluation.exists():
+        result = evaluate(
+            checkpoint, spec.eval_scene or spec.scene, config.eval_episodes, EVAL_SEED
+        )
+        result.pop("per_episode", None)
+        write_atomic(evaluation, json.dumps(result, indent=2, default=str))
+    return spec.out
+
+
+def run_all(
+    specs: Sequence[RunSpec],
+    config: ExperimentConfig,
+    *,
+    say: Callable[[str], None] = lambda message: None,
+) -> list[Path]:
+    """Run ``specs`` on ``config.jobs`` worker processes (in this process when 1)."""
+    if config.jobs == 1:
+        done = []
+        for index, spec in enumerate(specs, 1):
+            say(
+                f"[{index}/{len(specs)}] {spec.model} in {spec.scene}, seed {spec.seed}: {spec.out}"
+            )
+            done.append(run_one(spec, config, progress=True))
+        return done
+    context = multiprocessing.get_context("forkserver")
+    with concurrent.futures.ProcessPoolExecutor(config.jobs, mp_context=context) as pool:
+        futures = {pool.submit(run_one, spec, config): spec for spec in specs}
+        for index, future in enumerate(concurrent.futures.as_completed(futures), 1):
+            spec = futures[future]
+            future.result()  # a failed run stops the experiment with its own error
+            say(f"[{index}/{len(specs)}] done: {spec.model} in {spec.scene}, seed {spec.seed}")
+    return [spec.out for spec in specs]
+
+
+def _panel_runs(specs: Sequence[RunSpec]) -> dict[str, list[Path]]:
+    runs: dict[str, list[Path]] = {}
+    for spec in specs:
+        runs.setdefault(spec.model, []).append(spec.out)
+    return runs
+
+
+def _finish(
+    title: str,
+    out: Path,
+    panels: dict[str, list[RunSpec]],
+    config: ExperimentConfig,
+    extra: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Summaries and figures of finished panels, written into ``out``."""
+    budgets = {name: float(config.frames) for name in panels}
+    runs = {name: _panel_runs(specs) for name, specs in panels.items()}
+    summary = {
+        "title": title,
+        "settings": config.settings(),
+        **(extra or {}),
+        "panels": {
+            name: summarize_panel(panel, budgets[name], config.threshold)
+            for name, panel in runs.items()
+        },
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    plot_panels(runs, budgets, out / "curves.png")
+    plot_panels(
+        runs, budgets, out / "success.png", metric="success", ylabel="success rate (last 100)"
+    )
+    write_atomic(out / "summary.json", json.dumps(summary, indent=2))
+    write_atomic(out / "summary.md", summary_markdown(summary))
+    return summary
+
+
+def transfer(
+    pairs: Sequence[str],
+    config: ExperimentConfig,
+    out: Path | None = None,
+    *,
+    say: Callable[[str], None] = lambda message: None,
+) -> Path:
+    """Run the transfer experiment of each pair (tutors first), then summarise into ``out``
+    (default ``<runs>/transfer-2bed-1bed``, or ``<runs>/transfer-paper`` for several)."""
+    config.check()
+    parsed = [parse_pair(p) for p in pairs]
+    if out is None:
+        slug = pairs[0].replace(":", "-") if len(pairs) == 1 else "paper"
+        out = config.runs_dir / f"transfer-{slug}"
+    tutors = {
+        (model, sources): tutor_spec(model, sources, config)
+        for sources, _ in parsed
+        for model in config.models
+        if model in TUTORED
+    }
+    say(f"{len(tutors)} tutor run(s) in the source maze(s), then the target runs")
+    run_all(list(tutors.values()), config, say=say)
+    panels = {}
+    for pair in pairs:
+        folder = out if len(pairs) == 1 else out / pair.replace(":", "-")
+        panels[pair] = transfer_specs(pair, config, folder)
+    run_all([s for specs in panels.values() for s in specs], config, say=say)
+    extra = {"tutors": {f"{m}:{'+'.join(s)}": str(t.out) for (m, s), t in tutors.items()}}
+    _finish(f"Transfer: {', '.join(pairs)}", out, panels, config, extra)
+    return out
+
+
+def scratch(
+    sets: Sequence[str],
+    config: ExperimentConfig,
+    out: Path | None = None,
+    *,
+    say: Callable[[str], None] = lambda message: None,
+) -> Path:
+    """The three agents from scratch in each set's maze (Fig. 6), summarised into ``out``."""
+    config.check()
+    out = out or config.runs_dir / f"scratch-{'-'.join(sets)}"
+    panels = {s: scratch_specs(s, config, out / s) for s in sets}
+    run_all([spec for specs in panels.values() for spec in specs], config, say=say)
+    _finish(f"From scratch: {', '.join(sets)}", out, panels, config)
+    return out
