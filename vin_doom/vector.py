@@ -1,11 +1,24 @@
-"""Many VIN envs at once: one worker process per env, each with its own engine.
+"""Many VIN envs at once: worker processes, each with its own engines.
 
-`make_vector_env` builds a gymnasium `AsyncVectorEnv` (or `SyncVectorEnv`) of
+`make_vector_env` builds a `VinVectorEnv` (or gymnasium's `SyncVectorEnv`) of
 `make_training_env` (stacked grayscale frames) or of raw `VinEnv` (Dict
 observations, ``wrappers=False``). `VinEnv` starts ViZDoom lazily in ``reset``,
 so each engine is started inside the worker that owns it; the env factories
 are module-level `functools.partial` objects, picklable under any
 multiprocessing start method.
+
+Why not gymnasium's `AsyncVectorEnv`: a training env step costs ~0.3 ms of CPU in
+one process (Python and its engine); in `AsyncVectorEnv` it costs ~0.5 ms, the rest
+being the round trip (each step pickles a tuple with every env's info dict through
+the pipe, the parent merges the infos one worker after another, and every process
+blocks and wakes). On two cores shared with the trainer, CPU per step is what sets
+the rate. `VinVectorEnv` moves a few bytes per step, ~0.4 ms of CPU in all:
+observations, rewards and done flags are written by the workers straight into
+shared memory; per step the parent sends each worker its actions as raw bytes and
+gets back an empty reply unless an episode ended or started (then the infos of
+those envs). A worker may own several envs and steps them one after another
+(``workers`` < ``num_envs``): one round trip for several env steps, and no more
+processes than cores. (CPU per step: ``benchmarks/env_speed.py``.)
 
 Workers are started with ``forkserver`` by default: the parent may hold
 threads (torch, a running engine) that ``fork`` would copy in an undefined
@@ -15,14 +28,559 @@ process about as fast as ``fork`` (see ``benchmarks/env_speed.py``).
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import functools
-from typing import Any
+import math
+import multiprocessing
+import os
+import pickle
+import select
+import signal
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from copy import deepcopy
+from multiprocessing.connection import Connection, wait
+from typing import Any, NoReturn
 
 import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
 from gymnasium.utils import seeding
-from gymnasium.vector import AsyncVectorEnv, SyncVectorEnv, VectorEnv
+from gymnasium.vector import AutoresetMode, SyncVectorEnv, VectorEnv
+from gymnasium.vector.utils import (
+    CloudpickleWrapper,
+    batch_space,
+    create_shared_memory,
+    iterate,
+    read_from_shared_memory,
+)
 
 DEFAULT_CONTEXT = "forkserver"
+#: Seconds a worker may take to answer one command (an engine start under load takes a
+#: few); past it the worker counts as hung and the vector env is closed.
+DEFAULT_TIMEOUT = 120.0
+
+# Parent -> worker commands, the first byte of each message.
+_STEP, _STEP_PICKLED, _RESET, _CALL, _CLOSE = b"s", b"S", b"r", b"c", b"x"
+# Worker -> parent replies: empty (step done, no infos), or a tag byte and a pickle.
+_INFOS, _RESULT, _ERROR = b"i", b"v", b"e"
+#: Action spaces sent as raw bytes (anything else is pickled).
+_ARRAY_SPACES = (spaces.Box, spaces.Discrete, spaces.MultiDiscrete, spaces.MultiBinary)
+
+
+class WorkerError(RuntimeError):
+    """A vector env worker died or stopped answering; the vector env is closed."""
+
+
+class RemoteTraceback(Exception):
+    """The traceback of an exception raised in a worker (set as its ``__cause__``)."""
+
+    def __init__(self, text: str) -> None:
+        super().__init__(text)
+        self.text = text
+
+    def __str__(self) -> str:
+        return f"\n\nin the vector env worker:\n{self.text}"
+
+
+def _cpu_count() -> int:
+    """Cores this process may run on (a cgroup or ``taskset`` limit counts)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
+class VinVectorEnv(VectorEnv):
+    """``len(env_fns)`` envs in ``workers`` processes, stepped in parallel.
+
+    Behaves like gymnasium's `AsyncVectorEnv` in ``NEXT_STEP`` autoreset mode: the
+    step after an env's episode ended ignores its action and returns the new
+    episode's first observation, reward 0 and no done. ``reset(seed=...)`` takes
+    None, an int (env ``i`` gets ``seed + i``) or a list, and
+    ``options["reset_mask"]`` as gymnasium's vector envs do.
+
+    ``env_fns`` are called in the workers (any callables: they are cloudpickled);
+    ``env_fns[0]`` is also called once here, for the spaces and metadata, and closed
+    (a `VinEnv` starts no engine before ``reset``). Envs are split into ``workers``
+    contiguous blocks (default: one worker per core, at most one per env); a worker
+    steps its envs one after another. ``context``: the multiprocessing start method.
+    ``pin``: pin worker ``k`` and the engines it starts to core ``k`` (mod the cores
+    this process may use); default: when the workers cover all those cores, so that
+    no core gets two workers of one vector env while another has none. A worker and
+    its engine hand the CPU to each other every step: on one core the hand-off
+    needs no cross-core wake-up and finds its caches warm (on two busy cores
+    ``vec 2`` ran 1.2-1.6x faster pinned, ``benchmarks/env_speed.py``); Sample
+    Factory pins its workers likewise.
+    ``copy``: return copies of the observations (else views of the shared memory,
+    overwritten by the next step).
+
+    Infos are gymnasium's vector format (each key with a ``_key`` mask), as
+    `AsyncVectorEnv` gives them, but only for the envs at an episode boundary:
+    ``reset`` returns every env's reset info, and ``step`` an env's info when its
+    episode ends at that step (``terminated or truncated``: ``episode`` from
+    `RecordEpisodeStatistics`, ``success``, ``spl`` ...) or starts (the autoreset
+    step: the reset info). On other steps ``infos`` is ``{}``: pickling and merging
+    every env's info every step costs CPU that nothing (the trainer included) uses.
+    ``all_infos=True`` returns every step's infos, exactly what `SyncVectorEnv` gives.
+
+    An exception in an env is raised here as the same exception, the worker's
+    traceback as its ``__cause__``; the worker lives on (``reset()`` to go on, the
+    envs of that step are in an undefined state). A worker that dies, or does not
+    answer within ``timeout`` seconds, raises `WorkerError` and closes the vector
+    env. ``close()`` closes every env (and its engine) and ends the workers.
+    """
+
+    def __init__(
+        self,
+        env_fns: Sequence[Callable[[], gym.Env]],
+        *,
+        workers: int | None = None,
+        context: str | None = DEFAULT_CONTEXT,
+        copy: bool = True,
+        all_infos: bool = False,
+        timeout: float | None = DEFAULT_TIMEOUT,
+        pin: bool | None = None,
+    ) -> None:
+        self._processes: list[multiprocessing.process.BaseProcess] = []
+        self._conns: list[Connection] = []
+        env_fns = list(env_fns)
+        self.num_envs = len(env_fns)
+        if self.num_envs < 1:
+            raise ValueError("VinVectorEnv needs at least one env")
+        workers = min(self.num_envs, _cpu_count()) if workers is None else workers
+        if not 1 <= workers <= self.num_envs:
+            raise ValueError(f"workers must be 1 to num_envs ({self.num_envs}), got {workers}")
+        self.copy, self.all_infos, self.timeout = copy, all_infos, timeout
+
+        dummy = env_fns[0]()
+        self.metadata = dict(dummy.metadata)
+        self.metadata["autoreset_mode"] = self.autoreset_mode = AutoresetMode.NEXT_STEP
+        self.render_mode = dummy.render_mode
+        self.single_observation_space = dummy.observation_space
+        self.single_action_space = dummy.action_space
+        dummy.close()
+        del dummy
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._raw_actions = isinstance(self.single_action_space, _ARRAY_SPACES)
+
+        ctx = multiprocessing.get_context(context)
+        obs_memory = create_shared_memory(self.single_observation_space, self.num_envs, ctx)
+        self._obs = read_from_shared_memory(
+            self.single_observation_space, obs_memory, self.num_envs
+        )
+        reward_memory = ctx.RawArray(ctypes.c_double, self.num_envs)
+        done_memory = ctx.RawArray(ctypes.c_bool, 2 * self.num_envs)
+        self._rewards = np.frombuffer(reward_memory, np.float64)
+        self._terminated, self._truncated = np.frombuffer(done_memory, np.bool_).reshape(2, -1)
+
+        #: The envs of each worker: ``worker_envs[k]`` is a range of env indices.
+        self.worker_envs = [
+            range(int(block[0]), int(block[-1]) + 1)
+            for block in np.array_split(np.arange(self.num_envs), workers)
+        ]
+        self._pending = [False] * workers  # a command sent whose reply is not read yet
+        cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_setaffinity") else []
+        if pin is None:
+            pin = len(cores) > 1 and workers >= len(cores)
+        #: The core each worker is pinned to (None: not pinned).
+        self.worker_cores = [
+            cores[k % len(cores)] if pin and cores else None for k in range(workers)
+        ]
+        try:
+            for k, block in enumerate(self.worker_envs):
+                parent_conn, child_conn = ctx.Pipe()
+                process = ctx.Process(
+                    target=_worker,
+                    name=f"VinVectorEnv-worker-{k}",
+                    args=(
+                        block.start,
+                        CloudpickleWrapper(
+                            functools.partial(_make_all, env_fns[block.start : block.stop])
+                        ),
+                        child_conn,
+                        parent_conn,
+                        (obs_memory, reward_memory, done_memory),
+                        self.single_observation_space,
+                        self.num_envs,
+                        all_infos,
+                        self.worker_cores[k],
+                    ),
+                    daemon=True,
+                )
+                self._processes.append(process)
+                self._conns.append(parent_conn)
+                process.start()
+                child_conn.close()  # so that a dead worker reads as EOF here
+                self._pending[k] = True  # the worker says when its envs are made
+            self._pollers = [self._poller(k) for k in range(workers)]
+            self._gather(range(workers))
+        except BaseException:
+            self.close(terminate=True)
+            raise
+
+    # -- gymnasium API ----------------------------------------------------------------
+
+    def reset(
+        self,
+        *,
+        seed: int | Sequence[int | None] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[Any, dict[str, Any]]:
+        """Reset the envs (those in ``options["reset_mask"]``, if given); returns the
+        observations of all envs and the reset infos."""
+        self._check_open()
+        if seed is None:
+            seeds: list[int | None] = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+        if len(seeds) != self.num_envs:
+            raise ValueError(f"{len(seeds)} seeds for {self.num_envs} envs")
+        mask = np.ones(self.num_envs, np.bool_)
+        if options is not None and "reset_mask" in options:
+            options = dict(options)  # gymnasium pops the mask from the caller's dict; we don't
+            mask = _check_reset_mask(options.pop("reset_mask"), self.num_envs)
+        sent = []
+        for k, block in enumerate(self.worker_envs):
+            jobs = [(i - block.start, seeds[i]) for i in block if mask[i]]
+            if jobs:
+                self._send(k, _RESET + pickle.dumps((jobs, options), pickle.HIGHEST_PROTOCOL))
+                sent.append(k)
+        infos = self._gather(sent)
+        return self._observations(), infos
+
+    def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Step every env (NEXT_STEP autoreset); infos as the class docstring says."""
+        self._check_open()
+        if self._raw_actions:
+            batch = np.asarray(actions, dtype=self.action_space.dtype)
+            if batch.shape != self.action_space.shape:
+                raise ValueError(
+                    f"actions of shape {batch.shape}, expected {self.action_space.shape}"
+                )
+            for k, block in enumerate(self.worker_envs):
+                self._send(k, _STEP + batch[block.start : block.stop].tobytes())
+        else:
+            single = list(iterate(self.action_space, actions))
+            for k, block in enumerate(self.worker_envs):
+                self._send(k, _STEP_PICKLED + pickle.dumps(single[block.start : block.stop]))
+        infos = self._gather(range(len(self.worker_envs)))
+        return (
+            self._observations(),
+            self._rewards.copy(),
+            self._terminated.copy(),
+            self._truncated.copy(),
+            infos,
+        )
+
+    def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
+        """``env.get_wrapper_attr(name)(*args, **kwargs)`` in every env (the attribute
+        itself where it is not callable), in env order."""
+        return self._call(name, args, kwargs, invoke=True)
+
+    def get_attr(self, name: str) -> tuple[Any, ...]:
+        """Attribute ``name`` of every env (through its wrappers), in env order."""
+        return self._call(name, (), {}, invoke=False)
+
+    def render(self) -> tuple[Any, ...] | None:
+        return self.call("render")
+
+    @property
+    def processes(self) -> list[multiprocessing.process.BaseProcess]:
+        """The worker processes, worker ``k`` owning envs ``worker_envs[k]``."""
+        return list(self._processes)
+
+    def close_extras(self, timeout: float | None = None, terminate: bool = False) -> None:
+        """Ask each worker to close its envs (``timeout`` seconds, default the command
+        timeout), then end it; ``terminate``: don't ask, kill (engines die with it)."""
+        timeout = timeout if timeout is not None else self.timeout or DEFAULT_TIMEOUT
+        if not terminate:
+            asked = []
+            for k, conn in enumerate(self._conns):
+                with contextlib.suppress(Exception):  # dead or hung: killed below
+                    if self._pending[k]:  # e.g. Ctrl-C mid-step: let that step finish
+                        self._receive(k, timeout=timeout, closing=True)
+                    conn.send_bytes(_CLOSE)
+                    asked.append(k)
+            for k in asked:
+                with contextlib.suppress(Exception):
+                    self._receive(k, timeout=timeout, closing=True)
+        for process in self._processes:
+            if process.pid is None:  # never started
+                continue
+            if not terminate:
+                process.join(timeout=5)
+            if process.is_alive():
+                process.kill()
+            process.join(timeout=5)
+        for conn in self._conns:
+            conn.close()
+        self._processes, self._conns = [], []
+
+    def __enter__(self) -> VinVectorEnv:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        # Garbage collection at exit: no waiting for polite replies.
+        if not getattr(self, "closed", True) and getattr(self, "_processes", None):
+            with contextlib.suppress(Exception):
+                self.close(terminate=True)
+
+    # -- talking to workers -----------------------------------------------------------
+
+    def _check_open(self) -> None:
+        if self.closed:
+            raise RuntimeError("the vector env is closed")
+
+    def _observations(self) -> Any:
+        if not self.copy:
+            return self._obs
+        return self._obs.copy() if isinstance(self._obs, np.ndarray) else deepcopy(self._obs)
+
+    def _call(self, name: str, args: tuple, kwargs: dict, invoke: bool) -> tuple[Any, ...]:
+        self._check_open()
+        message = _CALL + pickle.dumps((name, args, kwargs, invoke))
+        for k in range(len(self.worker_envs)):
+            self._send(k, message)
+        results: list[Any] = []
+        for value in self._gather(range(len(self.worker_envs)), results=True):
+            results.extend(value)
+        return tuple(results)
+
+    def _send(self, k: int, message: bytes) -> None:
+        if self._pending[k]:  # the reply to a command interrupted here (Ctrl-C): drop it
+            self._receive(k)
+        try:
+            self._conns[k].send_bytes(message)
+        except (BrokenPipeError, ConnectionResetError, OSError):
+            self._fail(k, "died")  # its end of the pipe is closed
+        self._pending[k] = True
+
+    def _gather(self, workers: Sequence[int], results: bool = False) -> Any:
+        """Read the replies of ``workers``, all of them (so that every pipe is in step)
+        before raising the first worker exception; infos merged in env order."""
+        infos: dict[str, Any] = {}
+        values: list[Any] = []
+        error: BaseException | None = None
+        for k in workers:
+            reply = self._receive(k)
+            tag, payload = reply[:1], reply[1:]
+            if tag == _INFOS:
+                for i, info in pickle.loads(payload):
+                    infos = self._add_info(infos, info, i)
+            elif tag == _RESULT:
+                values.append(pickle.loads(payload))
+            elif tag == _ERROR and error is None:
+                error, text = pickle.loads(payload)
+                error.__cause__ = RemoteTraceback(text)
+        if error is not None:
+            raise error
+        return values if results else infos
+
+    def _poller(self, k: int) -> Any:
+        """A poll object on worker ``k``'s pipe and on its process sentinel (readable once
+        it exited): one cheap syscall per reply that also notices a dead worker."""
+        if not hasattr(select, "poll"):
+            return None
+        poller = select.poll()
+        poller.register(self._conns[k].fileno(), select.POLLIN)
+        poller.register(self._processes[k].sentinel, select.POLLIN)
+        return poller
+
+    def _receive(self, k: int, timeout: float | None = None, closing: bool = False) -> bytes:
+        """Worker ``k``'s reply. ``closing``: plain `TimeoutError`/`EOFError` instead of
+        closing the vector env (close itself is asking)."""
+        timeout = self.timeout if timeout is None else timeout
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            left = None if deadline is None else deadline - time.monotonic()
+            if left is not None and left <= 0:
+                if closing:
+                    raise TimeoutError
+                self._fail(k, f"did not answer within {timeout:g} s")
+            readable, exited = self._wait(k, left)
+            if readable:
+                break
+            if exited:
+                if closing:
+                    raise EOFError
+                self._fail(k, "died")
+        try:
+            reply = self._conns[k].recv_bytes()
+        except (EOFError, OSError):  # readable because the worker's end closed: it died
+            if closing:
+                raise
+            self._fail(k, "died")
+        self._pending[k] = False
+        return reply
+
+    def _wait(self, k: int, seconds: float | None) -> tuple[bool, bool]:
+        """Block until worker ``k``'s pipe is readable or it exits, or ``seconds`` pass;
+        returns (pipe readable, worker exited)."""
+        conn, sentinel = self._conns[k], self._processes[k].sentinel
+        poller = self._pollers[k] if getattr(self, "_pollers", None) else None
+        if poller is None:
+            ready = wait([conn, sentinel], seconds)
+            return conn in ready, sentinel in ready
+        events = poller.poll(None if seconds is None else max(1, math.ceil(seconds * 1000)))
+        fds = {fd for fd, _ in events}
+        return conn.fileno() in fds, sentinel in fds
+
+    def _fail(self, k: int, what: str) -> NoReturn:
+        process = self._processes[k]
+        process.join(timeout=0.5)
+        code = process.exitcode
+        block = self.worker_envs[k]
+        how = f" (exit code {code})" if code is not None else ""
+        message = (
+            f"vector env worker {k} (pid {process.pid}, envs {block.start}-{block.stop - 1}) "
+            f"{what}{how}; the vector env is closed"
+        )
+        self.close(terminate=True)
+        raise WorkerError(message)
+
+
+def _check_reset_mask(mask: Any, num_envs: int) -> np.ndarray:
+    if not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_ and mask.shape == (num_envs,)):
+        raise ValueError(f"options['reset_mask'] must be a bool array of shape ({num_envs},)")
+    if not mask.any():
+        raise ValueError("options['reset_mask'] resets no env")
+    return mask
+
+
+# -- the worker ---------------------------------------------------------------------------
+
+
+def _make_all(env_fns: Sequence[Callable[[], gym.Env]]) -> list[gym.Env]:
+    return [fn() for fn in env_fns]
+
+
+def _write(view: Any, index: int, value: Any) -> None:
+    """Put one env's observation into the shared batch (nested for Dict/Tuple spaces)."""
+    if isinstance(view, dict):
+        for key, sub in view.items():
+            _write(sub, index, value[key])
+    elif isinstance(view, tuple):
+        for sub, part in zip(view, value):
+            _write(sub, index, part)
+    else:
+        view[index] = value
+
+
+def _worker(
+    first: int,
+    make_envs: CloudpickleWrapper,
+    conn: Connection,
+    parent_conn: Connection,
+    memory: tuple[Any, Any, Any],
+    observation_space: gym.Space,
+    num_envs: int,
+    all_infos: bool,
+    core: int | None,
+) -> None:
+    """Serve the parent's commands for envs ``first, first + 1, ...`` until told to close
+    or the parent goes away (its end of the pipe closes)."""
+    # Ctrl-C reaches the whole process group: the parent decides, then closes us.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent_conn.close()
+    if core is not None:  # before any env exists: its engine inherits the affinity
+        with contextlib.suppress(OSError):  # a core taken away since: run unpinned
+            os.sched_setaffinity(0, {core})
+    obs_memory, reward_memory, done_memory = memory
+    obs = read_from_shared_memory(observation_space, obs_memory, num_envs)
+    rewards = np.frombuffer(reward_memory, np.float64)
+    terminated, truncated = np.frombuffer(done_memory, np.bool_).reshape(2, -1)
+    envs: list[gym.Env] = []
+    try:
+        envs = make_envs()
+        action_space = envs[0].action_space
+        autoreset = [False] * len(envs)
+        conn.send_bytes(b"")  # ready
+        while True:
+            try:
+                message = conn.recv_bytes()
+            except (EOFError, OSError):
+                return  # the parent is gone
+            command = message[:1]
+            try:
+                if command in (_STEP, _STEP_PICKLED):
+                    if command == _STEP:
+                        actions = np.frombuffer(message, action_space.dtype, offset=1)
+                        actions = actions.reshape(len(envs), *action_space.shape).copy()
+                    else:
+                        actions = pickle.loads(message[1:])
+                    infos = []
+                    for j, env in enumerate(envs):
+                        i = first + j
+                        if autoreset[j]:
+                            observation, info = env.reset()
+                            reward, term, trunc = 0.0, False, False
+                            boundary = True
+                        else:
+                            observation, reward, term, trunc, info = env.step(actions[j])
+                            boundary = term or trunc
+                        autoreset[j] = term or trunc
+                        _write(obs, i, observation)
+                        rewards[i], terminated[i], truncated[i] = reward, term, trunc
+                        if info and (boundary or all_infos):
+                            infos.append((i, info))
+                    reply = _INFOS + pickle.dumps(infos, pickle.HIGHEST_PROTOCOL) if infos else b""
+                elif command == _RESET:
+                    jobs, options = pickle.loads(message[1:])
+                    infos = []
+                    for j, seed in jobs:
+                        observation, info = envs[j].reset(seed=seed, options=options)
+                        autoreset[j] = False
+                        i = first + j
+                        _write(obs, i, observation)
+                        terminated[i] = truncated[i] = False
+                        infos.append((i, info))
+                    reply = _INFOS + pickle.dumps(infos, pickle.HIGHEST_PROTOCOL)
+                elif command == _CALL:
+                    name, args, kwargs, invoke = pickle.loads(message[1:])
+                    values = []
+                    for env in envs:
+                        value = env.get_wrapper_attr(name)
+                        values.append(
+                            value(*args, **kwargs) if invoke and callable(value) else value
+                        )
+                    reply = _RESULT + pickle.dumps(values, pickle.HIGHEST_PROTOCOL)
+                elif command == _CLOSE:
+                    for env in envs:
+                        env.close()
+                    conn.send_bytes(b"")
+                    return
+                else:
+                    raise RuntimeError(f"unknown vector env command {command!r}")
+            except Exception as error:
+                reply = _error_reply(error)
+            conn.send_bytes(reply)
+    except Exception as error:  # making the envs failed: say why, then exit
+        with contextlib.suppress(Exception):
+            conn.send_bytes(_error_reply(error))
+    finally:
+        for env in envs:
+            with contextlib.suppress(Exception):
+                env.close()
+        conn.close()
+
+
+def _error_reply(error: BaseException) -> bytes:
+    text = traceback.format_exc()
+    try:
+        return _ERROR + pickle.dumps((error, text), pickle.HIGHEST_PROTOCOL)
+    except Exception:  # an exception that does not pickle: keep its message
+        return _ERROR + pickle.dumps((RuntimeError(repr(error)), text))
+
+
+# -- the factory --------------------------------------------------------------------------
 
 
 def _make_worker_env(
@@ -34,13 +592,31 @@ def _make_worker_env(
 
         env = make_training_env(scene, **kwargs)
     else:
-        from vin_doom.env import VinEnv
+        from vin_doom.scene_set import make_scene_env
 
-        env = VinEnv(scene, **kwargs)
+        env = make_scene_env(scene, **kwargs)
     if seed is not None:
         # The first reset() without a seed already draws from this stream.
         env.unwrapped.np_random, _ = seeding.np_random(seed + index)
     return env
+
+
+def make_env_fns(
+    scene: str = "1bed",
+    num_envs: int = 2,
+    *,
+    seed: int | None = None,
+    wrappers: bool = True,
+    **kwargs: Any,
+) -> list[Callable[[], gym.Env]]:
+    """The picklable env factories `make_vector_env` uses, for any vector env class
+    (gymnasium's `AsyncVectorEnv` takes them too)."""
+    if num_envs < 1:
+        raise ValueError("num_envs must be >= 1")
+    return [
+        functools.partial(_make_worker_env, i, seed, wrappers, scene, dict(kwargs))
+        for i in range(num_envs)
+    ]
 
 
 def make_vector_env(
@@ -51,26 +627,23 @@ def make_vector_env(
     seed: int | None = None,
     wrappers: bool = True,
     context: str | None = DEFAULT_CONTEXT,
+    workers: int | None = None,
     **kwargs: Any,
 ) -> VectorEnv:
     """``num_envs`` envs on ``scene``; ``kwargs`` go to `make_training_env` (or to
     `VinEnv` when ``wrappers=False``).
 
-    ``asynchronous``: one worker process per env (`AsyncVectorEnv`, started with
-    multiprocessing ``context``), else all in this process (`SyncVectorEnv`).
+    ``asynchronous``: a `VinVectorEnv`, envs spread over ``workers`` processes
+    (default one per core, at most one per env) started with multiprocessing
+    ``context``; else all in this process (`SyncVectorEnv`).
     ``seed``: env ``i`` draws its starts from ``seed + i`` from the first
     ``reset()`` on (``reset(seed=s)`` reseeds as usual), and the action space is
     seeded with ``seed``. Autoreset is gymnasium's default (next-step).
-    Call ``close()``: it stops every worker and its engine.
+    Call ``close()``: it stops every worker and its engines.
     """
-    if num_envs < 1:
-        raise ValueError("num_envs must be >= 1")
-    fns = [
-        functools.partial(_make_worker_env, i, seed, wrappers, scene, dict(kwargs))
-        for i in range(num_envs)
-    ]
+    fns = make_env_fns(scene, num_envs, seed=seed, wrappers=wrappers, **kwargs)
     if asynchronous:
-        envs: VectorEnv = AsyncVectorEnv(fns, context=context)
+        envs: VectorEnv = VinVectorEnv(fns, workers=workers, context=context)
     else:
         envs = SyncVectorEnv(fns)
     if seed is not None:
