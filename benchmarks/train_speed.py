@@ -8,7 +8,9 @@ layer, linear actor and critic heads; SB3 gets it as its features extractor with
 `net_arch`), the same number of worker processes and the same n-step rollout. As the
 ceiling, the same vector env stepped with random actions and no learning is timed too.
 Figures are game frames per second (agent steps x frame skip, summed over envs), wall
-clock including the first reset.
+clock including the first reset. SB3 runs twice: with torch's default thread count (what a
+user gets) and with one thread, as `vin train` uses, so the learners compare like for like.
+The ceiling uses vin-doom's vector env; SB3 uses its own SubprocVecEnv.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ def vin_fps(frames: int, envs: int, steps: int) -> float:
     return result.game_frames / (time.perf_counter() - started)
 
 
-def sb3_fps(frames: int, envs: int, steps: int) -> float:
+def sb3_fps(frames: int, envs: int, steps: int, threads: int) -> float:
     from stable_baselines3 import A2C
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
@@ -69,6 +71,7 @@ def sb3_fps(frames: int, envs: int, steps: int) -> float:
         seed=0,
         device="cpu",
     )
+    torch.set_num_threads(threads)
     started = time.perf_counter()
     model.learn(total_timesteps=frames // FRAME_SKIP)
     seconds = time.perf_counter() - started
@@ -97,13 +100,19 @@ def main() -> None:
     print(
         f"{args.frames} game frames, {args.envs} envs, n-steps {args.steps}, {os.cpu_count()} cores"
     )
+    default_threads = torch.get_num_threads()  # vin train sets 1 for the whole process
     ceiling = random_fps(args.frames, args.envs)
     ours = vin_fps(args.frames, args.envs, args.steps)
-    theirs = sb3_fps(args.frames, args.envs, args.steps)
-    print(f"  random actions (ceiling)  {ceiling:7.0f} game frames/s")
-    print(f"  vin train (A2C)           {ours:7.0f} game frames/s")
-    print(f"  SB3 A2C, same net         {theirs:7.0f} game frames/s")
-    print(f"vin / SB3 {ours / theirs:.2f}x, vin / ceiling {ours / ceiling:.2f}")
+    theirs = sb3_fps(args.frames, args.envs, args.steps, default_threads)
+    theirs_one = sb3_fps(args.frames, args.envs, args.steps, 1)
+    print(f"  random actions (ceiling)          {ceiling:7.0f} game frames/s")
+    print(f"  vin train (A2C, 1 torch thread)   {ours:7.0f} game frames/s")
+    print(f"  SB3 A2C, same net, {default_threads} threads     {theirs:7.0f} game frames/s")
+    print(f"  SB3 A2C, same net, 1 thread      {theirs_one:7.0f} game frames/s")
+    print(
+        f"vin / SB3 {ours / theirs:.2f}x (SB3 as installed), {ours / theirs_one:.2f}x "
+        f"(SB3 on 1 thread too); vin / ceiling {ours / ceiling:.2f}"
+    )
 
 
 if __name__ == "__main__":

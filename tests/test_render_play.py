@@ -186,6 +186,18 @@ def test_save_animation_refuses_what_it_cannot_write(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_save_animation_writes_an_mp4_that_reads_back(tmp_path):
+    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg", reason="the test extra installs it")
+    frames = [np.full((30, 42, 3), 20 * i, np.uint8) for i in range(6)]  # odd sizes on purpose
+    path = save_animation(frames, tmp_path / "episode.mp4", fps=6)
+    reader = imageio_ffmpeg.read_frames(str(path))
+    meta = next(reader)
+    back = [np.frombuffer(f, np.uint8).reshape(30, 42, 3) for f in reader]
+    assert meta["size"] == (42, 30) and len(back) == 6
+    assert [round(float(f.mean()) / 20) for f in back] == [0, 1, 2, 3, 4, 5]  # order kept
+    assert [p.name for p in tmp_path.iterdir()] == ["episode.mp4"]
+
+
 @pytest.mark.engine
 def test_record_episodes_with_any_callable_agent(in_tmp_cwd):
     env = VinEnv("1bed", wads_dir=WADS, render_mode="rgb_array")
