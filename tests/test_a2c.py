@@ -300,6 +300,8 @@ def test_config_derives_counts_and_refuses_bad_settings(tmp_path):
     cfg = A2CConfig(frames=1000, num_envs=2, num_steps=5, frame_skip=4)
     assert cfg.frames_per_update == 40 and cfg.num_updates == 25
     assert str(A2CConfig(model="ts", scene="2bed", seed=1).run_dir) == "runs/ts-2bed-s1"
+    assert str(A2CConfig(model="ats", scene="4bed-*").run_dir) == "runs/ats-4bed-all-s0"
+    assert str(A2CConfig(scene="1bed-01,1bed-0[2-3]").run_dir) == "runs/ats-1bed-01+1bed-0_2-3_-s0"
     assert "game frames" in A2CConfig.help("frames")
     with pytest.raises(ValueError, match="need a ts or ats model"):
         run(config(tmp_path, model="a2c", freeze_tutor=True))

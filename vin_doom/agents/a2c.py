@@ -32,6 +32,7 @@ import csv
 import dataclasses
 import logging
 import math
+import re
 import signal
 import threading
 import time
@@ -138,7 +139,9 @@ class A2CConfig:
     def run_dir(self) -> Path:
         if self.out:
             return Path(self.out)
-        return Path("runs") / f"{self.model}-{self.scene}-s{self.seed}"
+        # A scene set's pattern makes a poor folder name: 4bed-* -> 4bed-all, a,b -> a+b.
+        scene = re.sub(r"[^\w.+-]+", "_", self.scene.replace("*", "all").replace(",", "+"))
+        return Path("runs") / f"{self.model}-{scene}-s{self.seed}"
 
     @property
     def steps_per_update(self) -> int:
