@@ -297,8 +297,13 @@ def train(
     if config.freeze_tutor:
         assert isinstance(model, TutorStudentNet)
         model.freeze_tutor()
+    # fused: one kernel per step instead of a loop of elementwise ops per tensor; the
+    # unfused CPU Adam was 40% of an A2C update here (sqrt and div over 1.6M weights).
     optimizer = torch.optim.Adam(
-        [p for p in model.parameters() if p.requires_grad], lr=config.lr, eps=config.adam_eps
+        [p for p in model.parameters() if p.requires_grad],
+        lr=config.lr,
+        eps=config.adam_eps,
+        fused=True,
     )
     if resume:
         optimizer.load_state_dict(data["optimizer_state"])
