@@ -16,7 +16,7 @@ def test_train_then_eval_ats_on_1bed(tmp_path):
     run = tmp_path / "run"
     result = vin(
         "train", "--model", "ats", "--scene", "1bed", "--frames", "2000", "--envs", "2",
-        "--out", str(run), cwd=cwd,
+        "--steps", "5", "--out", str(run), cwd=cwd,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
     assert "50 updates (500 agent steps, 2000 game frames)" in result.stderr

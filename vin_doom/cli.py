@@ -195,8 +195,8 @@ def train(
         int, typer.Option(help="Parallel envs (spread over one worker per core).", min=1)
     ] = 2,
     steps: Annotated[
-        int, typer.Option(help="n-step rollout per env and update (20: more frames/s).", min=1)
-    ] = 5,
+        int, typer.Option(help="n-step rollout per env and update (5: the A2C paper's).", min=1)
+    ] = 20,
     lr: Annotated[float, typer.Option(help="Adam learning rate.")] = 7e-4,
     shaping: Annotated[
         float, typer.Option(help="Geodesic shaping weight (0: the paper's sparse reward).")

@@ -101,7 +101,9 @@ class A2CConfig:
     )
     num_envs: int = _help(2, "Parallel envs (spread over one worker process per core).")
     num_steps: int = _help(
-        5, "n of the n-step rollout per env and update (A2C: 5; 20 gives more frames/s on CPU)."
+        20,
+        "n of the n-step rollout per env and update (the A2C paper's 5 updates 4x as often, "
+        "which costs frames/s on a CPU; 20 is what reached 80% in 1bed here).",
     )
     gamma: float = _help(0.99, "Discount factor.")
     lr: float = _help(7e-4, "Adam learning rate.")
