@@ -6,30 +6,15 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
-from conftest import REPO
+from conftest import REPO, gone
 
 from vin_doom.engine import Engine, EngineCrashedError
 from vin_doom.env import VinEnv
 
 pytestmark = pytest.mark.engine
 WADS = REPO / "wads"
-
-
-def gone(pid: int, within: float = 5.0) -> bool:
-    """True once ``pid`` no longer runs (a zombie waiting to be reaped counts as gone)."""
-    deadline = time.monotonic() + within
-    while time.monotonic() < deadline:
-        try:
-            with open(f"/proc/{pid}/stat") as stat:
-                if stat.read().rsplit(") ", 1)[1][0] in "ZX":
-                    return True
-        except OSError:
-            return True
-        time.sleep(0.05)
-    return False
 
 
 def test_close_ends_the_engine_process_and_leaves_no_files(in_tmp_cwd):

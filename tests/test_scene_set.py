@@ -5,11 +5,10 @@ from __future__ import annotations
 
 import json
 import math
-import time
 import warnings
 
 import pytest
-from conftest import REPO
+from conftest import REPO, gone
 
 from vin_doom.agents.a2c import A2CConfig
 from vin_doom.agents.evaluate import format_scene_table, to_json
@@ -18,20 +17,6 @@ from vin_doom.scene_set import SceneSetEnv
 
 WADS = REPO / "wads"
 PAIR = "1bed-01,1bed-02"
-
-
-def gone(pid: int, within: float = 5.0) -> bool:
-    """True once ``pid`` no longer runs (a zombie waiting to be reaped counts as gone)."""
-    deadline = time.monotonic() + within
-    while time.monotonic() < deadline:
-        try:
-            with open(f"/proc/{pid}/stat") as stat:
-                if stat.read().rsplit(") ", 1)[1][0] in "ZX":
-                    return True
-        except OSError:
-            return True
-        time.sleep(0.05)
-    return False
 
 
 @pytest.fixture

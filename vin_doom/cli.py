@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from enum import Enum
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, NoReturn
 
 import typer
 from rich.console import Console
@@ -32,8 +32,11 @@ PxPerM = Annotated[
 ]
 
 
-def _fail(message: str) -> None:
-    console.print(f"[red]error:[/red] {message}", highlight=False)
+def _fail(message: str) -> NoReturn:
+    """One ``error:`` line however long (no wrapping, no markup read into it), exit 1."""
+    from rich.markup import escape
+
+    console.print(f"[red]error:[/red] {escape(message)}", highlight=False, soft_wrap=True)
     raise typer.Exit(1)
 
 
@@ -135,25 +138,19 @@ def play(
     fps: Annotated[float, typer.Option(help="Frames per second of the animation.", min=1)] = 12,
 ) -> None:
     """Record AGENT's episodes in SCENE (first-person view beside the map) to an animation."""
-    from rich.markup import escape
-
     from vin_doom.env import VinEnv
     from vin_doom.play import check_animation_path, make_agent, record_episodes, save_animation
-
-    def fail(error: Exception) -> None:  # one line however long: no wrapping, no markup
-        console.print(f"[red]error:[/red] {escape(str(error))}", highlight=False, soft_wrap=True)
-        raise typer.Exit(1)
 
     try:
         check_animation_path(out)
         env = VinEnv(scene, render_mode="rgb_array")
     except (ValueError, FileNotFoundError) as error:  # incl. SceneNotFoundError
-        fail(error)
+        _fail(str(error))
     try:
         policy = make_agent(agent, env, seed)
         frames, stats = record_episodes(env, policy, episodes, seed)
     except ValueError as error:
-        fail(error)
+        _fail(str(error))
     finally:
         env.close()
     for episode in stats:
@@ -214,8 +211,6 @@ def train(
     ] = 100,
 ) -> None:
     """Train an A2C, TS or ATS agent; checkpoint.pt and progress.csv go to --out."""
-    from rich.markup import escape
-
     from vin_doom.agents.a2c import A2CConfig
     from vin_doom.agents.a2c import train as run_training
     from vin_doom.agents.checkpoint import CheckpointError
@@ -237,8 +232,7 @@ def train(
     try:
         result = run_training(config, resume=resume)
     except (CheckpointError, ValueError, FileNotFoundError) as error:
-        console.print(f"[red]error:[/red] {escape(str(error))}", highlight=False, soft_wrap=True)
-        raise typer.Exit(1) from None
+        _fail(str(error))
     except KeyboardInterrupt:
         raise typer.Exit(130) from None
     console.print(
@@ -351,8 +345,6 @@ def eval_command(
 ) -> None:
     """Evaluate a checkpoint (success rate, SPL, reward and episode length with 95% CIs), or
     run the paper's experiments: --transfer, --paper, --scratch."""
-    from rich.markup import escape
-
     from vin_doom.agents.checkpoint import CheckpointError
     from vin_doom.agents.evaluate import (
         evaluate,
@@ -364,20 +356,16 @@ def eval_command(
     from vin_doom.files import write_atomic
     from vin_doom.scene import is_scene_set
 
-    def fail(message: str) -> None:  # one line however long: no wrapping, no markup
-        console.print(f"[red]error:[/red] {escape(message)}", highlight=False, soft_wrap=True)
-        raise typer.Exit(1)
-
     experiments = [
         name
         for name, given in (("--transfer", transfer), ("--paper", paper), ("--scratch", scratch))
         if given
     ]
     if len(experiments) > 1:
-        fail(f"{' and '.join(experiments)} exclude each other: run one experiment at a time")
+        _fail(f"{' and '.join(experiments)} exclude each other: run one experiment at a time")
     if experiments:
         if checkpoint is not None or scenes is not None:
-            fail(f"{experiments[0]} trains its own runs: drop --checkpoint and --scenes")
+            _fail(f"{experiments[0]} trains its own runs: drop --checkpoint and --scenes")
         from vin_doom.experiments import PAPER_PAIRS, ExperimentConfig
         from vin_doom.experiments import scratch as run_scratch
         from vin_doom.experiments import transfer as run_transfer
@@ -408,34 +396,34 @@ def eval_command(
                 pairs = list(PAPER_PAIRS) if paper else [p.strip() for p in transfer.split(",")]
                 folder = run_transfer(pairs, config, out, say=say)
         except (CheckpointError, ValueError, FileNotFoundError) as error:
-            fail(str(error))
+            _fail(str(error))
         except KeyboardInterrupt:
             raise typer.Exit(130) from None
         typer.echo((folder / "summary.md").read_text())
         console.print(f"wrote {folder}/summary.md, summary.json, curves.png, success.png")
         return
     if checkpoint is None:
-        fail("give --checkpoint CKPT, or run an experiment with --transfer, --paper or --scratch")
+        _fail("give --checkpoint CKPT, or run an experiment with --transfer, --paper or --scratch")
     if scene is not None and scenes is not None:
-        fail("--scene and --scenes exclude each other: name one scene or one scene set")
+        _fail("--scene and --scenes exclude each other: name one scene or one scene set")
     if scene is not None and is_scene_set(scene):
-        fail(f"--scene {scene!r} is a scene set; evaluate a set with --scenes")
+        _fail(f"--scene {scene!r} is a scene set; evaluate a set with --scenes")
     if json_out is not None and not json_out.parent.is_dir():
-        fail(f"--json {json_out}: no folder {json_out.parent}")  # before, not after, the work
+        _fail(f"--json {json_out}: no folder {json_out.parent}")  # before, not after, the work
     try:
         if scenes is not None:
             result = evaluate_scenes(checkpoint, scenes, episodes, seed, greedy=greedy)
         else:
             result = evaluate(checkpoint, scene or "1bed", episodes, seed, greedy=greedy)
     except (CheckpointError, ValueError, FileNotFoundError) as error:
-        fail(str(error))
+        _fail(str(error))
     for line in (format_scene_table if scenes is not None else format_table)(result):
         typer.echo(line)
     if json_out is not None:
         try:
             write_atomic(json_out, to_json(result))
         except OSError as error:
-            fail(f"--json {json_out}: {error}")
+            _fail(f"--json {json_out}: {error}")
         console.print(f"wrote {json_out}", highlight=False)
 
 

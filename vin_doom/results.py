@@ -23,6 +23,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -221,7 +222,9 @@ def plot_panels(
             curves = np.array(
                 [read_curve(d / PROGRESS_NAME).at(grid, metric, MIN_EPISODES) for d in run_dirs]
             )
-            with np.errstate(all="ignore"), _quiet_nan_warnings():
+            # All-NaN columns (before any seed finished an episode) are expected, not news.
+            with np.errstate(all="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", category=RuntimeWarning)
                 mean = np.nanmean(curves, axis=0)
                 sd = np.nanstd(curves, axis=0, ddof=1) if len(curves) > 1 else 0 * mean
             colour = MODEL_COLOURS.get(model)
@@ -240,20 +243,6 @@ def plot_panels(
         figure.savefig(temporary, dpi=120, format=Path(path).suffix.lstrip(".") or "png")
     plt.close(figure)
     return Path(path)
-
-
-class _quiet_nan_warnings:
-    """All-NaN columns (before any seed finished an episode) are expected, not news."""
-
-    def __enter__(self) -> None:
-        import warnings
-
-        self._catcher = warnings.catch_warnings()
-        self._catcher.__enter__()
-        warnings.simplefilter("ignore", category=RuntimeWarning)
-
-    def __exit__(self, *exc: object) -> None:
-        self._catcher.__exit__(*exc)
 
 
 # -- tables -------------------------------------------------------------------------------
