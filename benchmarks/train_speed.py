@@ -31,10 +31,16 @@ from vin_doom.wrappers import make_training_env
 FRAME_SKIP = 4
 
 
-def vin_fps(frames: int, envs: int, steps: int) -> float:
+def vin_fps(frames: int, envs: int, steps: int, overlap: bool) -> float:
     out = tempfile.mkdtemp(prefix="vin-train-bench-")
     config = A2CConfig(
-        model="a2c", scene="1bed", frames=frames, num_envs=envs, num_steps=steps, out=out
+        model="a2c",
+        scene="1bed",
+        frames=frames,
+        num_envs=envs,
+        num_steps=steps,
+        overlap=overlap,
+        out=out,
     )
     started = time.perf_counter()
     result = train(config, progress=False)
@@ -102,17 +108,20 @@ def main() -> None:
     )
     default_threads = torch.get_num_threads()  # vin train sets 1 for the whole process
     ceiling = random_fps(args.frames, args.envs)
-    ours = vin_fps(args.frames, args.envs, args.steps)
+    ours = vin_fps(args.frames, args.envs, args.steps, overlap=True)
+    ours_sync = vin_fps(args.frames, args.envs, args.steps, overlap=False)
     theirs = sb3_fps(args.frames, args.envs, args.steps, default_threads)
     theirs_one = sb3_fps(args.frames, args.envs, args.steps, 1)
     print(f"  random actions (ceiling)          {ceiling:7.0f} game frames/s")
     print(f"  vin train (A2C, 1 torch thread)   {ours:7.0f} game frames/s")
+    print(f"  vin train --no-overlap            {ours_sync:7.0f} game frames/s")
     print(f"  SB3 A2C, same net, {default_threads} threads     {theirs:7.0f} game frames/s")
     print(f"  SB3 A2C, same net, 1 thread      {theirs_one:7.0f} game frames/s")
     print(
         f"vin / SB3 {ours / theirs:.2f}x (SB3 as installed), {ours / theirs_one:.2f}x "
         f"(SB3 on 1 thread too); vin / ceiling {ours / ceiling:.2f}"
     )
+    print(f"vin --no-overlap / SB3 {ours_sync / theirs:.2f}x, {ours_sync / theirs_one:.2f}x")
 
 
 if __name__ == "__main__":

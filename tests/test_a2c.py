@@ -141,8 +141,9 @@ def test_n_step_returns_truncated_at_rollout_end_bootstraps_next_value():
     assert returns.item() == pytest.approx(1 + 0.9 * 5)
 
 
-def test_learns_the_corridor(tmp_path):
-    result = run(config(tmp_path, "a"))
+@pytest.mark.parametrize("overlap", [True, False], ids=["overlap", "synchronous"])
+def test_learns_the_corridor(tmp_path, overlap):
+    result = run(config(tmp_path, "a", overlap=overlap))
     cfg = A2CConfig(**load_checkpoint(result.checkpoint)["config"])
     assert result.update == cfg.num_updates == 120
     assert result.game_frames == result.agent_steps == 120 * 10  # frame skip 1
@@ -159,12 +160,29 @@ def test_learns_the_corridor(tmp_path):
     assert int(last["episodes"]) > 50 and float(last["success_rate"]) > 0.5, last
 
 
-def test_same_seed_same_result(tmp_path):
-    a = run(config(tmp_path, "a", frames=20 * 10))
-    b = run(config(tmp_path, "b", frames=20 * 10))
+@pytest.mark.parametrize("overlap", [True, False], ids=["overlap", "synchronous"])
+def test_same_seed_same_result(tmp_path, overlap):
+    a = run(config(tmp_path, "a", frames=20 * 10, overlap=overlap))
+    b = run(config(tmp_path, "b", frames=20 * 10, overlap=overlap))
     assert same_parameters(a.model, b.model)
-    c = run(config(tmp_path, "c", frames=20 * 10, seed=4))
+    c = run(config(tmp_path, "c", frames=20 * 10, seed=4, overlap=overlap))
     assert not same_parameters(a.model, c.model)
+
+
+def test_overlap_lags_the_acting_policy_by_one_update_within_a_segment(tmp_path):
+    def trained(name, **overrides):
+        return run(config(tmp_path, name, frames=6 * 10, **overrides)).model
+
+    # Every segment starts with the learner caught up: with one-update segments the
+    # overlapped run acts with the current weights throughout, as the synchronous one does.
+    assert same_parameters(
+        trained("sync", overlap=False, checkpoint_every=1),
+        trained("overlap", overlap=True, checkpoint_every=1),
+    )
+    # Within a longer segment, rollout k+1 is collected while update k runs: other data.
+    assert not same_parameters(
+        trained("sync-long", overlap=False), trained("overlap-long", overlap=True)
+    )
 
 
 def evaluate_success(tmp_path, checkpoint, untrained=False) -> float:
@@ -184,11 +202,15 @@ def evaluate_success(tmp_path, checkpoint, untrained=False) -> float:
     return result["success_rate"]["mean"]
 
 
-def test_resume_equals_uninterrupted(tmp_path):
-    whole = run(config(tmp_path, "whole", frames=40 * 10, checkpoint_every=10))
-    first = run(config(tmp_path, "parts", frames=20 * 10, checkpoint_every=10))
+@pytest.mark.parametrize("overlap", [True, False], ids=["overlap", "synchronous"])
+def test_resume_equals_uninterrupted(tmp_path, overlap):
+    def part(name, updates):
+        return config(tmp_path, name, frames=updates * 10, checkpoint_every=10, overlap=overlap)
+
+    whole = run(part("whole", 40))
+    first = run(part("parts", 20))
     assert first.update == 20
-    resumed = run(config(tmp_path, "parts", frames=40 * 10, checkpoint_every=10), resume=True)
+    resumed = run(part("parts", 40), resume=True)
     assert resumed.update == 40
     assert same_parameters(whole.model, resumed.model)
     a = load_checkpoint(whole.checkpoint)

@@ -28,6 +28,7 @@ asked for later) resumes with a fresh segment at its update: correct training, n
 from __future__ import annotations
 
 import contextlib
+import copy
 import csv
 import dataclasses
 import logging
@@ -38,6 +39,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -57,7 +59,7 @@ from vin_doom.agents.checkpoint import (
     set_rng_state,
     tutor_state,
 )
-from vin_doom.agents.models import ActorCritic, TutorStudentNet
+from vin_doom.agents.models import ActorCritic, TutorStudentNet, resolve_precision
 
 log = logging.getLogger(__name__)
 
@@ -131,6 +133,16 @@ class A2CConfig:
         100, "Updates per segment: a checkpoint and an env reset at each segment boundary."
     )
     log_every: int = _help(10, "Updates between rows of progress.csv.")
+    precision: str = _help(
+        "auto",
+        "Arithmetic of the convolutions: bf16 (bfloat16 autocast; the heads, weights and Adam "
+        "stay float32), fp32, or auto: bf16 where the CPU has native bfloat16 (AMX/AVX512-BF16).",
+    )
+    overlap: bool = _help(
+        True,
+        "Train on each rollout in a background thread while the envs collect the next one "
+        "(the policy that acts lags one update behind, as in A3C); False: strictly synchronous.",
+    )
 
     @classmethod
     def help(cls, name: str) -> str:
@@ -176,6 +188,7 @@ class A2CConfig:
                 raise ValueError(f"{name} must be >= 1")
         if self.checkpoint_every < 1 or self.log_every < 1:
             raise ValueError("checkpoint_every and log_every must be >= 1")
+        resolve_precision(self.precision)  # ValueError when unknown
         if (self.tutor or self.freeze_tutor) and self.model == "a2c":
             raise ValueError("--tutor and --freeze-tutor need a ts or ats model (a2c has no tutor)")
         from vin_doom.scene import SceneNotFoundError, is_scene_set, resolve_scenes
@@ -321,8 +334,14 @@ def train(
     envs = (make_envs or make_training_envs)(config)  # first: a bad scene leaves no run folder
     writer = None
     obs_shape = (config.stack, config.frame_size, config.frame_size)
-    n, t_max = config.num_envs, config.num_steps
-    update = start_update
+    n = config.num_envs
+    params = [p for p in model.parameters() if p.requires_grad]
+    # The rollout's policy: the learner itself, or (overlap) a copy that lags one update
+    # behind while the learner trains on the previous rollout in a background thread.
+    actor = _behaviour_copy(model) if config.overlap else model
+    learner = ThreadPoolExecutor(1, thread_name_prefix="vin-learner") if config.overlap else None
+    pending: Future[dict[str, float]] | None = None
+    update = submitted = start_update
     started = time.perf_counter()
 
     def elapsed() -> float:
@@ -343,105 +362,107 @@ def train(
         )
 
     row: dict[str, float] = {}
+
+    def finished_update(losses: dict[str, float]) -> None:
+        """Count, log and (at a segment end) checkpoint an update whose Adam step is done."""
+        nonlocal update, row
+        update += 1
+        seconds = max(time.perf_counter() - started, 1e-9)
+        done_steps = (update - start_update) * config.steps_per_update
+        row = {
+            "update": update,
+            "agent_steps": update * config.steps_per_update,
+            "game_frames": update * config.frames_per_update,
+            "wall_time": round(elapsed(), 3),
+            "sps": round(done_steps / seconds, 2),
+            "fps": round(done_steps * config.frame_skip / seconds, 2),
+            "episodes": episodes,
+            **_episode_stats(recent),
+            **losses,
+        }
+        if update % config.log_every == 0 or update == config.num_updates:
+            _append_row(progress_path, row)
+            _log_tensorboard(writer, row)
+        bar(row)
+        if update % config.checkpoint_every == 0:
+            checkpoint()
+
+    def wait_for_learner() -> None:
+        nonlocal pending
+        if pending is not None:
+            losses, pending = pending.result(), None
+            finished_update(losses)
+        if actor is not model:
+            _copy_weights(model, actor)
+
     try:
         _check_envs(envs, n, obs_shape)
         run_dir.mkdir(parents=True, exist_ok=True)
         _prepare_progress_csv(progress_path, keep_until=start_update if resume else None)
         writer = _tensorboard(run_dir, config)
-        # Rollout storage, preallocated: (num_steps, num_envs, ...).
-        obs = torch.zeros((t_max, n, *obs_shape), dtype=torch.uint8)
-        actions = torch.zeros((t_max, n), dtype=torch.long)
-        rewards = torch.zeros((t_max, n))
-        values = torch.zeros((t_max, n))
-        terminated = torch.zeros((t_max, n), dtype=torch.bool)
-        truncated = torch.zeros((t_max, n), dtype=torch.bool)
-        valid = torch.zeros((t_max, n), dtype=torch.bool)
+        # Two rollout buffers: with overlap the learner reads one while the envs fill the other.
+        rollouts = [Rollout.empty(config.num_steps, n, obs_shape) for _ in range(2)]
         next_obs = torch.zeros((n, *obs_shape), dtype=torch.uint8)
         next_autoreset = torch.zeros(n, dtype=torch.bool)
 
         with _progress_bar(progress, config, start_update) as bar:
-            while update < config.num_updates:
-                if update == start_update or update % config.checkpoint_every == 0:
-                    # Segment start: every env starts a new episode from derived seeds.
-                    reset_obs, _ = envs.reset(seed=segment_seeds(config.seed, update, n))
+            while submitted < config.num_updates:
+                if submitted == start_update or submitted % config.checkpoint_every == 0:
+                    # Segment start: the learner catches up (and checkpoints), then every
+                    # env starts a new episode from derived seeds.
+                    wait_for_learner()
+                    reset_obs, _ = envs.reset(seed=segment_seeds(config.seed, submitted, n))
                     next_obs = torch.as_tensor(reset_obs)
                     next_autoreset = torch.zeros(n, dtype=torch.bool)
 
-                # -- rollout: num_steps steps of every env, no gradients ------------------
-                for step in range(t_max):
-                    obs[step] = next_obs
-                    valid[step] = ~next_autoreset  # False: the env autoresets, action ignored
+                rollout = rollouts[submitted % 2]
+                for step in range(config.num_steps):  # -- rollout, no gradients ---------
+                    rollout.obs[step] = next_obs
+                    valid = ~next_autoreset  # False: the env autoresets, action ignored
+                    rollout.valid[step] = valid
                     with torch.no_grad():
-                        action, _, _, value = model.get_action_and_value(next_obs)
-                    actions[step] = action
-                    values[step] = value.flatten()
+                        action, value = actor.act(next_obs)
+                    rollout.actions[step] = action
+                    rollout.values[step] = value
                     raw_obs, reward, term, trunc, infos = envs.step(action.numpy())
                     next_obs = torch.as_tensor(raw_obs)
-                    rewards[step] = torch.as_tensor(reward, dtype=torch.float32) * valid[step]
-                    terminated[step] = torch.as_tensor(term) & valid[step]
-                    truncated[step] = torch.as_tensor(trunc) & valid[step]
-                    next_autoreset = terminated[step] | truncated[step]
+                    rollout.rewards[step] = torch.as_tensor(reward, dtype=torch.float32) * valid
+                    rollout.terminated[step] = torch.as_tensor(term) & valid
+                    rollout.truncated[step] = torch.as_tensor(trunc) & valid
+                    next_autoreset = rollout.terminated[step] | rollout.truncated[step]
                     finished = list(_finished_episodes(infos, next_autoreset.numpy()))
                     recent.extend(finished)
                     episodes += len(finished)
-
-                # -- n-step returns and advantages (A2C: no GAE) ----------------------------
-                with torch.no_grad():
-                    next_value = model.get_value(next_obs).flatten()
-                returns = n_step_returns(
-                    rewards, values, terminated, truncated, valid, next_value, config.gamma
+                with torch.no_grad():  # -- n-step returns (A2C: no GAE) ----------------
+                    next_value = actor.get_value(next_obs).flatten()
+                rollout.returns = n_step_returns(
+                    rollout.rewards,
+                    rollout.values,
+                    rollout.terminated,
+                    rollout.truncated,
+                    rollout.valid,
+                    next_value,
+                    config.gamma,
                 )
-
-                # -- loss over the valid steps, one Adam step --------------------------------
-                mask = valid.flatten().float()
-                count = mask.sum().clamp(min=1.0)
-                _, log_prob, entropy, new_value = model.get_action_and_value(
-                    obs.flatten(0, 1), actions.flatten()
-                )
-                advantages = (returns - values).flatten()
-                policy_loss = -(advantages * log_prob * mask).sum() / count
-                value_loss = ((returns.flatten() - new_value.flatten()) ** 2 * mask).sum() / count
-                entropy_mean = (entropy * mask).sum() / count
-                loss = policy_loss + config.vf_coef * value_loss - config.ent_coef * entropy_mean
-                with _sigint_deferred():  # never checkpoint half an optimizer step
-                    optimizer.zero_grad(set_to_none=True)
-                    loss.backward()
-                    grad_norm = nn.utils.clip_grad_norm_(
-                        [p for p in model.parameters() if p.requires_grad], config.max_grad_norm
-                    )
-                    optimizer.step()
-                    update += 1
-
-                # -- logging and checkpoints ------------------------------------------------
-                seconds = max(time.perf_counter() - started, 1e-9)
-                done_steps = (update - start_update) * config.steps_per_update
-                row = {
-                    "update": update,
-                    "agent_steps": update * config.steps_per_update,
-                    "game_frames": update * config.frames_per_update,
-                    "wall_time": round(elapsed(), 3),
-                    "sps": round(done_steps / seconds, 2),
-                    "fps": round(done_steps * config.frame_skip / seconds, 2),
-                    "episodes": episodes,
-                    **_episode_stats(recent),
-                    "loss": loss.item(),
-                    "policy_loss": policy_loss.item(),
-                    "value_loss": value_loss.item(),
-                    "entropy": entropy_mean.item(),
-                    "grad_norm": float(grad_norm),
-                }
-                if update % config.log_every == 0 or update == config.num_updates:
-                    _append_row(progress_path, row)
-                    _log_tensorboard(writer, row)
-                bar(row)
-                if update % config.checkpoint_every == 0:
-                    checkpoint()
+                submitted += 1
+                if learner is None:
+                    with _sigint_deferred():  # never checkpoint half an optimizer step
+                        losses = learn(model, optimizer, params, rollout, config)
+                    finished_update(losses)
+                else:
+                    wait_for_learner()  # the previous update; the actor takes its weights
+                    pending = learner.submit(learn, model, optimizer, params, rollout, config)
+            wait_for_learner()
         path = checkpoint()
     except KeyboardInterrupt:
+        with contextlib.suppress(Exception):
+            wait_for_learner()  # the Adam step in flight completes before the checkpoint
         path = checkpoint()
         say(f"interrupted at update {update}: saved {path}; continue with --resume")
         raise
     finally:
+        if learner is not None:
+            learner.shutdown(wait=True)
         with contextlib.suppress(Exception):  # workers may already have died of the Ctrl-C
             envs.close()
         if writer is not None:
@@ -460,6 +481,81 @@ def train(
 
 
 # -- helpers of the loop ------------------------------------------------------------------
+
+
+@dataclass
+class Rollout:
+    """One rollout's storage, ``(num_steps, num_envs, ...)`` tensors, preallocated."""
+
+    obs: torch.Tensor
+    actions: torch.Tensor
+    rewards: torch.Tensor
+    values: torch.Tensor
+    terminated: torch.Tensor
+    truncated: torch.Tensor
+    valid: torch.Tensor
+    returns: torch.Tensor
+
+    @classmethod
+    def empty(cls, num_steps: int, num_envs: int, obs_shape: tuple[int, ...]) -> Rollout:
+        shape = (num_steps, num_envs)
+        flags = [torch.zeros(shape, dtype=torch.bool) for _ in range(3)]
+        return cls(
+            torch.zeros((*shape, *obs_shape), dtype=torch.uint8),
+            torch.zeros(shape, dtype=torch.long),
+            torch.zeros(shape),
+            torch.zeros(shape),
+            *flags,
+            torch.zeros(shape),
+        )
+
+
+def learn(
+    model: ActorCritic,
+    optimizer: torch.optim.Optimizer,
+    params: list[nn.Parameter],
+    rollout: Rollout,
+    config: A2CConfig,
+) -> dict[str, float]:
+    """One A2C update on ``rollout`` (its returns computed): loss over the valid steps,
+    gradient clip, Adam step. Returns the logged losses."""
+    mask = rollout.valid.flatten().float()
+    count = mask.sum().clamp(min=1.0)
+    _, log_prob, entropy, new_value = model.get_action_and_value(
+        rollout.obs.flatten(0, 1), rollout.actions.flatten()
+    )
+    advantages = (rollout.returns - rollout.values).flatten()
+    policy_loss = -(advantages * log_prob * mask).sum() / count
+    value_loss = ((rollout.returns.flatten() - new_value.flatten()) ** 2 * mask).sum() / count
+    entropy_mean = (entropy * mask).sum() / count
+    loss = policy_loss + config.vf_coef * value_loss - config.ent_coef * entropy_mean
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    grad_norm = nn.utils.clip_grad_norm_(params, config.max_grad_norm)
+    optimizer.step()
+    return {
+        "loss": loss.item(),
+        "policy_loss": policy_loss.item(),
+        "value_loss": value_loss.item(),
+        "entropy": entropy_mean.item(),
+        "grad_norm": float(grad_norm),
+    }
+
+
+def _behaviour_copy(model: ActorCritic) -> ActorCritic:
+    """A gradient-free copy of ``model`` that collects rollouts while ``model`` learns."""
+    actor = copy.deepcopy(model)
+    for p in actor.parameters():
+        p.requires_grad_(False)
+    return actor
+
+
+@torch.no_grad()
+def _copy_weights(source: nn.Module, target: nn.Module) -> None:
+    for mine, theirs in zip(target.parameters(), source.parameters()):
+        mine.copy_(theirs)
+    for mine, theirs in zip(target.buffers(), source.buffers()):
+        mine.copy_(theirs)
 
 
 def check_resumable(saved: dict[str, Any], config: A2CConfig, path: Path) -> None:

@@ -26,7 +26,12 @@ import numpy as np
 import torch
 from torch import nn
 
-from vin_doom.agents.models import ActorCritic, make_model, state_dict_mismatch
+from vin_doom.agents.models import (
+    ActorCritic,
+    make_model,
+    resolve_precision,
+    state_dict_mismatch,
+)
 from vin_doom.files import atomic_path
 
 FORMAT = "vin-doom/a2c-checkpoint"
@@ -139,10 +144,13 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
 
 
 def build_model(config: Mapping[str, Any]) -> ActorCritic:
-    """The (untrained) model a config describes: ``model``, ``stack``, ``frame_size``."""
+    """The (untrained) model a config describes: ``model``, ``stack``, ``frame_size`` and
+    ``precision`` (fp32 for configs older than it)."""
     size = int(config["frame_size"])
     name, stack = str(config["model"]), int(config["stack"])
-    return make_model(name, in_channels=stack, frame_size=(size, size))
+    model = make_model(name, in_channels=stack, frame_size=(size, size))
+    model.precision = resolve_precision(str(config.get("precision", "fp32")))
+    return model
 
 
 def load_model_state(model: nn.Module, state: Mapping[str, torch.Tensor], source: str) -> None:

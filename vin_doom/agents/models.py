@@ -42,6 +42,7 @@ __all__ = [
     "HIDDEN_SIZE",
     "MODELS",
     "NUM_ACTIONS",
+    "PRECISIONS",
     "A2CNet",
     "ATSNet",
     "ActorCritic",
@@ -51,6 +52,8 @@ __all__ = [
     "TutorStudentNet",
     "count_parameters",
     "make_model",
+    "native_bf16",
+    "resolve_precision",
 ]
 
 #: Section 3.2: "every four RGB images are converted into gray images and stacked as a
@@ -75,6 +78,11 @@ ACTOR_GAIN = 0.01
 CRITIC_GAIN = 1.0
 #: Gain for the attention projections W_Q, W_K, W_V, W_O (linear maps, no ReLU after).
 ATTENTION_GAIN = 1.0
+#: Arithmetic of the feature extractors. bf16 (bfloat16 autocast, float32 weights, heads and
+#: optimizer): on a CPU with AMX or AVX512-BF16 an A2C update took 18 ms instead of 30
+#: here (batch 40), ATS 42 instead of 65; the heads stay float32 so values and
+#: log-probabilities keep float32 resolution.
+PRECISIONS = ("fp32", "bf16")
 #: Residual scale of the attention block at init (see `SelfAttention2d`).
 DEFAULT_GAMMA_INIT = 0.0
 
@@ -152,7 +160,10 @@ class FeatureExtractor(nn.Module):
         return self.out_channels, height, width
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.net(_to_float(x))
+        # NHWC input makes oneDNN pick its channels-last CPU kernels: an A2C update (batch
+        # 40, forward + backward) about 20% cheaper here. The weights stay NCHW, so any
+        # init (SB3's orthogonal_ included) still works on them.
+        return self.net(_to_float(x.contiguous(memory_format=torch.channels_last)))
 
 
 class SelfAttention2d(nn.Module):
@@ -255,6 +266,19 @@ class ActorCritic(nn.Module):
         )
         self.actor = _orthogonal(nn.Linear(hidden_size, self.num_actions), ACTOR_GAIN)
         self.critic = _orthogonal(nn.Linear(hidden_size, 1), CRITIC_GAIN)
+        self._precision = "fp32"
+
+    @property
+    def precision(self) -> str:
+        """``"fp32"``, or ``"bf16"``: the feature extractors (convolutions, attention) run
+        under bfloat16 autocast, the heads and the weights stay float32 (see `PRECISIONS`)."""
+        return self._precision
+
+    @precision.setter
+    def precision(self, value: str) -> None:
+        if value not in PRECISIONS:
+            raise ValueError(f"unknown precision {value!r}; choose one of {PRECISIONS}")
+        self._precision = value
 
     def features(self, x: torch.Tensor) -> torch.Tensor:
         raise NotImplementedError
@@ -268,7 +292,9 @@ class ActorCritic(nn.Module):
 
     def _hidden(self, x: torch.Tensor) -> torch.Tensor:
         self._check(x)
-        return self.hidden(self.features(x))
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self._precision == "bf16"):
+            features = self.features(x)
+        return self.hidden(features.float())
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(logits (N, num_actions), value (N, 1))``."""
@@ -278,6 +304,16 @@ class ActorCritic(nn.Module):
     def get_value(self, x: torch.Tensor) -> torch.Tensor:
         """Critic only: ``(N, 1)`` state values (bootstrapping the last rollout step)."""
         return self.critic(self._hidden(x))
+
+    def act(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(action (N,), value (N,))``: a sampled action and the state value, for rollouts.
+
+        `get_action_and_value` without the log-probabilities and entropies a rollout does
+        not use (a `Categorical` and its checks cost 20% of a batch-2 forward pass here).
+        """
+        logits, value = self(x)
+        action = torch.multinomial(torch.softmax(logits, dim=-1), 1).squeeze(1)
+        return action, value.squeeze(1)
 
     def get_action_and_value(
         self, x: torch.Tensor, action: torch.Tensor | None = None
@@ -495,6 +531,21 @@ def make_model(
     return MODELS[key](
         in_channels=in_channels, frame_size=frame_size, num_actions=num_actions, **kwargs
     )
+
+
+def native_bf16() -> bool:
+    """Whether this CPU has bfloat16 instructions oneDNN uses (AVX512-BF16 or AMX); without
+    them bf16 is emulated and slower than fp32."""
+    return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+
+
+def resolve_precision(precision: str) -> str:
+    """``"auto"`` -> ``"bf16"`` where `native_bf16`, else ``"fp32"``; others as given."""
+    if precision == "auto":
+        return "bf16" if native_bf16() else "fp32"
+    if precision not in PRECISIONS:
+        raise ValueError(f"unknown precision {precision!r}; choose auto, fp32 or bf16")
+    return precision
 
 
 def _numel(params: Any) -> int:
