@@ -1,6 +1,6 @@
 """Training throughput of `vin train` against Stable-Baselines3 A2C, same run, same setup.
 
-Run: python benchmarks/train_speed.py [--frames 40000] [--envs 2] [--steps 5]
+Run: python benchmarks/train_speed.py [--frames 40000] [--envs 2] [--steps 20] [--repeats 3]
 
 Both train A2C on the same env (`make_training_env("1bed")`: 4 stacked 84x84 grayscale
 frames, frame skip 4), the same network (vin-doom's A2C net: four convolutions, a 512-unit
@@ -10,7 +10,12 @@ ceiling, the same vector env stepped with random actions and no learning is time
 Figures are game frames per second (agent steps x frame skip, summed over envs), wall
 clock including the first reset. SB3 runs twice: with torch's default thread count (what a
 user gets) and with one thread, as `vin train` uses, so the learners compare like for like.
-The ceiling uses vin-doom's vector env; SB3 uses its own SubprocVecEnv.
+`vin train` runs twice too: as installed (the update overlapped with the next rollout, bf16
+convolutions where the CPU has them) and with ``overlap=False, precision="fp32"``, the
+strictly synchronous float32 A2C that SB3 computes. The ceiling uses vin-doom's vector
+env; SB3 uses its own SubprocVecEnv. Each setup runs ``--repeats`` times, in a rotating
+order so that a slow spell of the machine does not hit one setup only; medians are printed,
+and the ratio's range over the repeats (each repeat's runs side by side).
 """
 
 from __future__ import annotations
@@ -31,7 +36,7 @@ from vin_doom.wrappers import make_training_env
 FRAME_SKIP = 4
 
 
-def vin_fps(frames: int, envs: int, steps: int, overlap: bool) -> float:
+def vin_fps(frames: int, envs: int, steps: int, overlap: bool, precision: str) -> float:
     out = tempfile.mkdtemp(prefix="vin-train-bench-")
     config = A2CConfig(
         model="a2c",
@@ -40,6 +45,7 @@ def vin_fps(frames: int, envs: int, steps: int, overlap: bool) -> float:
         num_envs=envs,
         num_steps=steps,
         overlap=overlap,
+        precision=precision,
         out=out,
     )
     started = time.perf_counter()
@@ -101,27 +107,40 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=40_000)
     parser.add_argument("--envs", type=int, default=2)
-    parser.add_argument("--steps", type=int, default=5)
+    parser.add_argument("--steps", type=int, default=20)
+    parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     print(
-        f"{args.frames} game frames, {args.envs} envs, n-steps {args.steps}, {os.cpu_count()} cores"
+        f"{args.frames} game frames, {args.envs} envs, n-steps {args.steps}, "
+        f"{args.repeats} repeats, {os.cpu_count()} cores"
     )
-    default_threads = torch.get_num_threads()  # vin train sets 1 for the whole process
-    ceiling = random_fps(args.frames, args.envs)
-    ours = vin_fps(args.frames, args.envs, args.steps, overlap=True)
-    ours_sync = vin_fps(args.frames, args.envs, args.steps, overlap=False)
-    theirs = sb3_fps(args.frames, args.envs, args.steps, default_threads)
-    theirs_one = sb3_fps(args.frames, args.envs, args.steps, 1)
-    print(f"  random actions (ceiling)          {ceiling:7.0f} game frames/s")
-    print(f"  vin train (A2C, 1 torch thread)   {ours:7.0f} game frames/s")
-    print(f"  vin train --no-overlap            {ours_sync:7.0f} game frames/s")
-    print(f"  SB3 A2C, same net, {default_threads} threads     {theirs:7.0f} game frames/s")
-    print(f"  SB3 A2C, same net, 1 thread      {theirs_one:7.0f} game frames/s")
-    print(
-        f"vin / SB3 {ours / theirs:.2f}x (SB3 as installed), {ours / theirs_one:.2f}x "
-        f"(SB3 on 1 thread too); vin / ceiling {ours / ceiling:.2f}"
-    )
-    print(f"vin --no-overlap / SB3 {ours_sync / theirs:.2f}x, {ours_sync / theirs_one:.2f}x")
+    threads = torch.get_num_threads()  # vin train sets 1 for the whole process
+    frames, envs, steps = args.frames, args.envs, args.steps
+    setups = {
+        "random actions (ceiling)": lambda: random_fps(frames, envs),
+        "vin train (as installed)": lambda: vin_fps(frames, envs, steps, True, "auto"),
+        "vin train --no-overlap, fp32": lambda: vin_fps(frames, envs, steps, False, "fp32"),
+        f"SB3 A2C, {threads} threads (default)": lambda: sb3_fps(frames, envs, steps, threads),
+        "SB3 A2C, 1 thread": lambda: sb3_fps(frames, envs, steps, 1),
+    }
+    names = list(setups)
+    fps: dict[str, list[float]] = {name: [] for name in names}
+    for repeat in range(args.repeats):
+        for name in names[repeat % len(names) :] + names[: repeat % len(names)]:
+            fps[name].append(setups[name]())
+            torch.set_num_threads(threads)
+    for name in names:
+        runs = " ".join(f"{f:.0f}" for f in fps[name])
+        print(f"  {name:34s} {np.median(fps[name]):7.0f} game frames/s  ({runs})")
+    ours, strict = names[1], names[2]
+    for mine in (ours, strict):
+        for theirs in names[3:]:
+            ratios = np.divide(fps[mine], fps[theirs])
+            print(
+                f"{mine} / {theirs}: {np.median(fps[mine]) / np.median(fps[theirs]):.2f}x "
+                f"(per repeat {ratios.min():.2f}-{ratios.max():.2f})"
+            )
+    print(f"{ours} / ceiling: {np.median(fps[ours]) / np.median(fps[names[0]]):.2f}")
 
 
 if __name__ == "__main__":

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import gymnasium as gym
@@ -331,6 +332,31 @@ def test_config_derives_counts_and_refuses_bad_settings(tmp_path):
         run(config(tmp_path, scene="5bed-*"))
     with pytest.raises(ValueError, match="unknown model"):
         run(config(tmp_path, model="ppo"))
+    with pytest.raises(ValueError, match="unknown precision 'fp16'"):
+        run(config(tmp_path, precision="fp16"))
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+def test_checkpoint_keeps_the_precision(tmp_path, precision):
+    result = run(config(tmp_path, frames=20, precision=precision))
+    assert result.model.precision == precision
+    data = load_checkpoint(result.checkpoint)
+    assert model_from_checkpoint(data).precision == precision
+    del data["config"]["precision"]  # a checkpoint from before the option: float32
+    assert model_from_checkpoint(data).precision == "fp32"
+
+
+def test_checkpoints_from_before_overlap_resume_as_synchronous_fp32(tmp_path):
+    cfg = config(tmp_path, frames=20, overlap=False, precision="fp32")
+    run(cfg)
+    path = tmp_path / "run" / CHECKPOINT_NAME
+    data = torch.load(path, weights_only=True)
+    del data["config"]["overlap"], data["config"]["precision"]
+    torch.save(data, path)
+    assert run(dataclasses.replace(cfg, frames=40), resume=True).update == 4
+    with pytest.raises(CheckpointError, match="trained with overlap=False, not True"):
+        run(dataclasses.replace(cfg, frames=60, overlap=True), resume=True)
 
 
 def test_wilson_interval():

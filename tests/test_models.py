@@ -19,6 +19,7 @@ from vin_doom.agents import (
     count_parameters,
     make_model,
 )
+from vin_doom.agents.models import native_bf16, resolve_precision
 
 FRAMES = 4
 SIZE = (84, 84)
@@ -89,6 +90,55 @@ def test_shapes(name):
     assert torch.allclose(value2, value) and torch.allclose(model.get_value(x), value)
     with pytest.raises(ValueError, match="expected observations of shape"):
         model(frames(2, (64, 64)))
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_act_samples_the_policy_and_returns_the_value(name):
+    model = fresh(name)
+    x = frames(1).expand(2000, -1, -1, -1)  # one observation, 2000 draws of its action
+    with torch.no_grad():
+        model.actor.bias.copy_(torch.tensor([2.0, 0.0, -2.0]))  # a skewed policy
+        action, value = model.act(x)
+        logits, expected_value = model(x[:1])
+    assert action.shape == value.shape == (2000,) and action.dtype == torch.int64
+    assert torch.allclose(value, expected_value.expand(2000, 1).flatten(), atol=1e-6)
+    freq = torch.bincount(action, minlength=3).float() / 2000
+    probs = torch.softmax(logits[0], dim=0)
+    assert (freq - probs).abs().max() < 0.05, (freq, probs)  # 5 sigma at n=2000
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_bf16_precision_runs_the_extractors_in_bfloat16(name):
+    model = fresh(name)
+    if name == "ats":
+        with torch.no_grad():
+            model.tutor.attention.gamma.fill_(0.5)
+    x = frames()
+    logits, value = model(x)
+    model.precision = "bf16"
+    seen = []
+    handles = [
+        m.register_forward_hook(lambda m, i, o: seen.append(o.dtype))
+        for m in model.modules()
+        if isinstance(m, torch.nn.Conv2d)
+    ]
+    logits_bf, value_bf = model(x)
+    for handle in handles:
+        handle.remove()
+    assert set(seen) == {torch.bfloat16}
+    assert logits_bf.dtype == value_bf.dtype == torch.float32  # the heads stay float32
+    assert all(p.dtype == torch.float32 for p in model.parameters())
+    assert torch.allclose(value_bf, value, atol=0.05) and not torch.equal(value_bf, value)
+    assert torch.allclose(logits_bf, logits, atol=0.01)
+    with pytest.raises(ValueError, match="unknown precision"):
+        model.precision = "fp16"
+
+
+def test_resolve_precision():
+    assert resolve_precision("fp32") == "fp32" and resolve_precision("bf16") == "bf16"
+    assert resolve_precision("auto") == ("bf16" if native_bf16() else "fp32")
+    with pytest.raises(ValueError, match="choose auto, fp32 or bf16"):
+        resolve_precision("half")
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -209,6 +209,19 @@ def train(
     checkpoint_every: Annotated[
         int, typer.Option(help="Updates between checkpoints (and env resets).", min=1)
     ] = 100,
+    overlap: Annotated[
+        bool,
+        typer.Option(
+            help="Update in a background thread while the next rollout is collected "
+            "(the acting policy lags one update); --no-overlap: strictly synchronous A2C."
+        ),
+    ] = True,
+    precision: Annotated[
+        str,
+        typer.Option(
+            help="Convolutions in bf16 or fp32; auto: bf16 where the CPU has native bfloat16."
+        ),
+    ] = "auto",
 ) -> None:
     """Train an A2C, TS or ATS agent; checkpoint.pt and progress.csv go to --out."""
     from vin_doom.agents.a2c import A2CConfig
@@ -228,6 +241,8 @@ def train(
         tutor=str(tutor) if tutor else None,
         freeze_tutor=freeze_tutor,
         checkpoint_every=checkpoint_every,
+        overlap=overlap,
+        precision=precision,
     )
     try:
         result = run_training(config, resume=resume)

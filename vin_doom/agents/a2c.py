@@ -86,6 +86,8 @@ CSV_FIELDS = (
 )
 #: Config fields that may differ between a checkpoint and the run that resumes it.
 RESUMABLE_CHANGES = ("frames", "out", "log_every", "torch_threads")
+#: What a checkpoint written before a field existed was trained with.
+VALUES_BEFORE_THE_FIELD = {"overlap": False, "precision": "fp32"}
 
 
 def _help(default: Any, text: str) -> Any:
@@ -563,10 +565,11 @@ def check_resumable(saved: dict[str, Any], config: A2CConfig, path: Path) -> Non
     with settings other than ``config``'s, `RESUMABLE_CHANGES` apart."""
     current = config.as_dict()
     for key, value in current.items():
-        if key in RESUMABLE_CHANGES or saved.get(key) == value:
+        before = saved.get(key, VALUES_BEFORE_THE_FIELD.get(key))
+        if key in RESUMABLE_CHANGES or before == value:
             continue
         raise CheckpointError(
-            f"{path}: checkpoint was trained with {key}={saved.get(key)!r}, not {value!r}"
+            f"{path}: checkpoint was trained with {key}={before!r}, not {value!r}"
         )
 
 
