@@ -13,7 +13,7 @@ from gymnasium import spaces
 from gymnasium.vector import SyncVectorEnv
 from gymnasium.wrappers import RecordEpisodeStatistics
 
-from vin_doom.agents.a2c import A2CConfig, n_step_returns, train
+from vin_doom.agents.a2c import A2CConfig, _normalized, n_step_returns, train
 from vin_doom.agents.checkpoint import (
     CHECKPOINT_NAME,
     CheckpointError,
@@ -129,6 +129,14 @@ def test_n_step_returns_by_hand():
     torch.testing.assert_close(returns, expected)
 
 
+def test_normalized_advantages_ignore_the_masked_steps():
+    values = torch.tensor([1.0, 2.0, 3.0, 100.0])
+    mask = torch.tensor([1.0, 1.0, 1.0, 0.0])  # the last is an autoreset step
+    out = _normalized(values, mask, mask.sum())
+    assert torch.allclose(out[:3], torch.tensor([-1.0, 0.0, 1.0]) * math.sqrt(1.5), atol=1e-6)
+    assert torch.allclose((out[:3]).mean(), torch.tensor(0.0), atol=1e-6)
+
+
 def test_n_step_returns_truncated_at_rollout_end_bootstraps_next_value():
     returns = n_step_returns(
         torch.tensor([[1.0]]),
@@ -142,9 +150,13 @@ def test_n_step_returns_truncated_at_rollout_end_bootstraps_next_value():
     assert returns.item() == pytest.approx(1 + 0.9 * 5)
 
 
-@pytest.mark.parametrize("overlap", [True, False], ids=["overlap", "synchronous"])
-def test_learns_the_corridor(tmp_path, overlap):
-    result = run(config(tmp_path, "a", overlap=overlap))
+@pytest.mark.parametrize(
+    ("overlap", "normalize"),
+    [(True, False), (False, False), (True, True)],
+    ids=["overlap", "synchronous", "normalized-advantages"],
+)
+def test_learns_the_corridor(tmp_path, overlap, normalize):
+    result = run(config(tmp_path, "a", overlap=overlap, normalize_advantages=normalize))
     cfg = A2CConfig(**load_checkpoint(result.checkpoint)["config"])
     assert result.update == cfg.num_updates == 120
     assert result.game_frames == result.agent_steps == 120 * 10  # frame skip 1
@@ -174,15 +186,21 @@ def test_overlap_lags_the_acting_policy_by_one_update_within_a_segment(tmp_path)
     def trained(name, **overrides):
         return run(config(tmp_path, name, frames=6 * 10, **overrides)).model
 
+    def close(a: torch.nn.Module, b: torch.nn.Module, atol: float) -> bool:
+        return all(
+            torch.allclose(x, y, rtol=0, atol=atol) for x, y in zip(a.parameters(), b.parameters())
+        )
+
     # Every segment starts with the learner caught up: with one-update segments the
-    # overlapped run acts with the current weights throughout, as the synchronous one does.
-    assert same_parameters(
-        trained("sync", overlap=False, checkpoint_every=1),
-        trained("overlap", overlap=True, checkpoint_every=1),
+    # overlapped run acts with the current weights throughout, as the synchronous one does
+    # (its importance ratios are then 1 up to rounding: the same weights, another batch).
+    fp32 = {"precision": "fp32", "checkpoint_every": 1}
+    assert close(
+        trained("sync", overlap=False, **fp32), trained("lag0", overlap=True, **fp32), 1e-5
     )
     # Within a longer segment, rollout k+1 is collected while update k runs: other data.
-    assert not same_parameters(
-        trained("sync-long", overlap=False), trained("overlap-long", overlap=True)
+    assert not close(
+        trained("sync-long", overlap=False), trained("overlap-long", overlap=True), 1e-3
     )
 
 

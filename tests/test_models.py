@@ -98,9 +98,11 @@ def test_act_samples_the_policy_and_returns_the_value(name):
     x = frames(1).expand(2000, -1, -1, -1)  # one observation, 2000 draws of its action
     with torch.no_grad():
         model.actor.bias.copy_(torch.tensor([2.0, 0.0, -2.0]))  # a skewed policy
-        action, value = model.act(x)
+        action, log_prob, value = model.act(x)
         logits, expected_value = model(x[:1])
-    assert action.shape == value.shape == (2000,) and action.dtype == torch.int64
+    assert action.shape == log_prob.shape == value.shape == (2000,)
+    assert action.dtype == torch.int64
+    assert torch.allclose(log_prob, torch.log_softmax(logits[0], 0)[action], atol=1e-6)
     assert torch.allclose(value, expected_value.expand(2000, 1).flatten(), atol=1e-6)
     freq = torch.bincount(action, minlength=3).float() / 2000
     probs = torch.softmax(logits[0], dim=0)

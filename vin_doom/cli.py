@@ -209,6 +209,9 @@ def train(
     checkpoint_every: Annotated[
         int, typer.Option(help="Updates between checkpoints (and env resets).", min=1)
     ] = 100,
+    normalize_advantages: Annotated[
+        bool, typer.Option(help="Standardise each update's advantages (mean 0, std 1).")
+    ] = False,
     overlap: Annotated[
         bool,
         typer.Option(
@@ -243,6 +246,7 @@ def train(
         checkpoint_every=checkpoint_every,
         overlap=overlap,
         precision=precision,
+        normalize_advantages=normalize_advantages,
     )
     try:
         result = run_training(config, resume=resume)

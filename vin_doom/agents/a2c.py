@@ -87,7 +87,7 @@ CSV_FIELDS = (
 #: Config fields that may differ between a checkpoint and the run that resumes it.
 RESUMABLE_CHANGES = ("frames", "out", "log_every", "torch_threads")
 #: What a checkpoint written before a field existed was trained with.
-VALUES_BEFORE_THE_FIELD = {"overlap": False, "precision": "fp32"}
+VALUES_BEFORE_THE_FIELD = {"overlap": False, "precision": "fp32", "normalize_advantages": False}
 
 
 def _help(default: Any, text: str) -> Any:
@@ -110,6 +110,11 @@ class A2CConfig:
         "which costs frames/s on a CPU; 20 is what reached 80% in 1bed here).",
     )
     gamma: float = _help(0.99, "Discount factor.")
+    normalize_advantages: bool = _help(
+        False,
+        "Standardise the advantages of each update (mean 0, std 1 over its valid steps), "
+        "as PPO implementations do.",
+    )
     lr: float = _help(7e-4, "Adam learning rate.")
     adam_eps: float = _help(1e-5, "Adam epsilon.")
     ent_coef: float = _help(0.01, "Entropy bonus weight.")
@@ -423,8 +428,9 @@ def train(
                     valid = ~next_autoreset  # False: the env autoresets, action ignored
                     rollout.valid[step] = valid
                     with torch.no_grad():
-                        action, value = actor.act(next_obs)
+                        action, log_prob, value = actor.act(next_obs)
                     rollout.actions[step] = action
+                    rollout.log_probs[step] = log_prob
                     rollout.values[step] = value
                     raw_obs, reward, term, trunc, infos = envs.step(action.numpy())
                     next_obs = torch.as_tensor(raw_obs)
@@ -491,6 +497,7 @@ class Rollout:
 
     obs: torch.Tensor
     actions: torch.Tensor
+    log_probs: torch.Tensor  # of the actions, under the policy that acted
     rewards: torch.Tensor
     values: torch.Tensor
     terminated: torch.Tensor
@@ -505,6 +512,7 @@ class Rollout:
         return cls(
             torch.zeros((*shape, *obs_shape), dtype=torch.uint8),
             torch.zeros(shape, dtype=torch.long),
+            torch.zeros(shape),
             torch.zeros(shape),
             torch.zeros(shape),
             *flags,
@@ -527,6 +535,15 @@ def learn(
         rollout.obs.flatten(0, 1), rollout.actions.flatten()
     )
     advantages = (rollout.returns - rollout.values).flatten()
+    if config.normalize_advantages:
+        advantages = _normalized(advantages, mask, count)
+    if config.overlap:
+        # The rollout came from the actor, one update behind: weight each step by
+        # min(1, pi/mu), the truncated importance ratio of IMPALA's V-trace policy
+        # gradient, so that a step the last update already made less likely is not
+        # pushed again at full weight.
+        ratio = (log_prob.detach() - rollout.log_probs.flatten()).exp().clamp(max=1.0)
+        advantages = advantages * ratio
     policy_loss = -(advantages * log_prob * mask).sum() / count
     value_loss = ((rollout.returns.flatten() - new_value.flatten()) ** 2 * mask).sum() / count
     entropy_mean = (entropy * mask).sum() / count
@@ -542,6 +559,13 @@ def learn(
         "entropy": entropy_mean.item(),
         "grad_norm": float(grad_norm),
     }
+
+
+def _normalized(values: torch.Tensor, mask: torch.Tensor, count: torch.Tensor) -> torch.Tensor:
+    """``values`` standardised to mean 0 and std 1 over the entries where ``mask`` is 1."""
+    mean = (values * mask).sum() / count
+    std = (((values - mean) ** 2 * mask).sum() / count).sqrt()
+    return (values - mean) / (std + 1e-8)
 
 
 def _behaviour_copy(model: ActorCritic) -> ActorCritic:

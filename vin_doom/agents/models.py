@@ -305,15 +305,17 @@ class ActorCritic(nn.Module):
         """Critic only: ``(N, 1)`` state values (bootstrapping the last rollout step)."""
         return self.critic(self._hidden(x))
 
-    def act(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(action (N,), value (N,))``: a sampled action and the state value, for rollouts.
+    def act(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(action (N,), log_prob (N,), value (N,))``: a sampled action, its
+        log-probability and the state value, for rollouts.
 
-        `get_action_and_value` without the log-probabilities and entropies a rollout does
-        not use (a `Categorical` and its checks cost 20% of a batch-2 forward pass here).
+        `get_action_and_value` without the entropies and the `Categorical` (whose argument
+        checks cost 20% of a batch-2 forward pass here) a rollout does not need.
         """
         logits, value = self(x)
-        action = torch.multinomial(torch.softmax(logits, dim=-1), 1).squeeze(1)
-        return action, value.squeeze(1)
+        log_probs = torch.log_softmax(logits, dim=-1)
+        action = torch.multinomial(log_probs.exp(), 1)
+        return action.squeeze(1), log_probs.gather(1, action).squeeze(1), value.squeeze(1)
 
     def get_action_and_value(
         self, x: torch.Tensor, action: torch.Tensor | None = None
