@@ -44,13 +44,14 @@ def write_run(folder: Path, frames, reward, success, spl=None, evaluation=None) 
     return folder
 
 
-def test_read_curve_keeps_nan_before_the_first_episode(tmp_path: Path) -> None:
+def test_read_curve_keeps_nan_before_the_first_episode_and_after_the_end(tmp_path: Path) -> None:
     run = write_run(tmp_path / "r", [100, 200, 300], ["nan", 1.0, 2.0], ["nan", 0.0, 0.5])
     curve = read_curve(run / "progress.csv")
     assert np.isnan(curve.reward[0]) and curve.reward[2] == 2.0
-    grid = np.array([50.0, 200.0, 250.0])
+    grid = np.array([50.0, 200.0, 250.0, 300.0, 400.0])
     values = curve.at(grid, "reward")
     assert np.isnan(values[0]) and values[1] == 1.0 and values[2] == pytest.approx(1.5)
+    assert values[3] == 2.0 and np.isnan(values[4])  # a shorter run is not extended flat
 
 
 def test_empty_progress_names_the_file(tmp_path: Path) -> None:

@@ -53,13 +53,14 @@ class Curve:
     episodes: np.ndarray
 
     def at(self, grid: np.ndarray, metric: str, min_episodes: int = 1) -> np.ndarray:
-        """``metric`` interpolated on ``grid``; NaN before ``min_episodes`` have finished."""
+        """``metric`` interpolated on ``grid``; NaN before ``min_episodes`` have finished and
+        after the run's last logged point (a shorter run is not extended flat)."""
         values = getattr(self, metric)
         known = np.isfinite(values) & (self.episodes >= min_episodes)
         if not known.any():
             return np.full(len(grid), np.nan)
         out = np.interp(grid, self.frames[known], values[known])
-        out[grid < self.frames[known][0]] = np.nan
+        out[(grid < self.frames[known][0]) | (grid > self.frames[known][-1])] = np.nan
         return out
 
 

@@ -262,11 +262,13 @@ class VinVectorEnv(VectorEnv):
                 raise ValueError(
                     f"actions of shape {batch.shape}, expected {self.action_space.shape}"
                 )
-            for k, block in enumerate(self.worker_envs):
+            for k in self._send_order():
+                block = self.worker_envs[k]
                 self._send(k, _STEP + batch[block.start : block.stop].tobytes())
         else:
             single = list(iterate(self.action_space, actions))
-            for k, block in enumerate(self.worker_envs):
+            for k in self._send_order():
+                block = self.worker_envs[k]
                 self._send(k, _STEP_PICKLED + pickle.dumps(single[block.start : block.stop]))
         infos = self._gather(range(len(self.worker_envs)))
         return (
@@ -353,6 +355,17 @@ class VinVectorEnv(VectorEnv):
         for value in self._gather(range(len(self.worker_envs)), results=True):
             results.extend(value)
         return tuple(results)
+
+    def _send_order(self) -> list[int]:
+        """Workers in the order to send them a step: those pinned to the core this thread
+        runs on last. A woken worker preempts the sender on its core until its step is
+        done; sent first, it would hold back the others' actions, and the steps of two
+        pinned workers ran one after the other instead of side by side."""
+        order = list(range(len(self.worker_envs)))
+        here = _current_cpu()
+        if here is None:
+            return order
+        return sorted(order, key=lambda k: self.worker_cores[k] == here)
 
     def _send(self, k: int, message: bytes) -> None:
         if self._pending[k]:  # the reply to a command interrupted here (Ctrl-C): drop it
@@ -445,6 +458,24 @@ class VinVectorEnv(VectorEnv):
         )
         self.close(terminate=True)
         raise WorkerError(message)
+
+
+def _load_sched_getcpu() -> Callable[[], int] | None:
+    try:
+        return ctypes.CDLL(None, use_errno=True).sched_getcpu
+    except (OSError, AttributeError):  # not glibc/Linux
+        return None
+
+
+_sched_getcpu = _load_sched_getcpu()
+
+
+def _current_cpu() -> int | None:
+    """The core the calling thread runs on now (Linux), else None."""
+    if _sched_getcpu is None:
+        return None
+    cpu = int(_sched_getcpu())
+    return cpu if cpu >= 0 else None
 
 
 def _check_reset_mask(mask: Any, num_envs: int) -> np.ndarray:
