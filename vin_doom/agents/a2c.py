@@ -319,10 +319,11 @@ def train(
     if config.freeze_tutor:
         assert isinstance(model, TutorStudentNet)
         model.freeze_tutor()
+    params = [p for p in model.parameters() if p.requires_grad]  # a frozen tutor's are not
     # fused: one kernel per step instead of a loop of elementwise ops per tensor; the
     # unfused CPU Adam was 40% of an A2C update here (sqrt and div over 1.6M weights).
     optimizer = torch.optim.Adam(
-        [p for p in model.parameters() if p.requires_grad],
+        params,
         lr=config.lr,
         eps=config.adam_eps,
         fused=True,
@@ -342,7 +343,6 @@ def train(
     writer = None
     obs_shape = (config.stack, config.frame_size, config.frame_size)
     n = config.num_envs
-    params = [p for p in model.parameters() if p.requires_grad]
     # The rollout's policy: the learner itself, or (overlap) a copy that lags one update
     # behind while the learner trains on the previous rollout in a background thread.
     actor = _behaviour_copy(model) if config.overlap else model
@@ -508,15 +508,16 @@ class Rollout:
     @classmethod
     def empty(cls, num_steps: int, num_envs: int, obs_shape: tuple[int, ...]) -> Rollout:
         shape = (num_steps, num_envs)
-        flags = [torch.zeros(shape, dtype=torch.bool) for _ in range(3)]
         return cls(
-            torch.zeros((*shape, *obs_shape), dtype=torch.uint8),
-            torch.zeros(shape, dtype=torch.long),
-            torch.zeros(shape),
-            torch.zeros(shape),
-            torch.zeros(shape),
-            *flags,
-            torch.zeros(shape),
+            obs=torch.zeros((*shape, *obs_shape), dtype=torch.uint8),
+            actions=torch.zeros(shape, dtype=torch.long),
+            log_probs=torch.zeros(shape),
+            rewards=torch.zeros(shape),
+            values=torch.zeros(shape),
+            terminated=torch.zeros(shape, dtype=torch.bool),
+            truncated=torch.zeros(shape, dtype=torch.bool),
+            valid=torch.zeros(shape, dtype=torch.bool),
+            returns=torch.zeros(shape),
         )
 
 
