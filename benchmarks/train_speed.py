@@ -7,8 +7,12 @@ frames, frame skip 4), the same network (vin-doom's A2C net: four convolutions, 
 layer, linear actor and critic heads; SB3 gets it as its features extractor with empty
 `net_arch`), the same number of worker processes and the same n-step rollout. As the
 ceiling, the same vector env stepped with random actions and no learning is timed too.
-Figures are game frames per second (agent steps x frame skip, summed over envs), wall
-clock including the first reset. SB3 runs twice: with torch's default thread count (what a
+Figures are game frames per second (agent steps x frame skip, summed over envs) in the
+steady state: from the first update past ``--warmup`` of the budget (10%) to the end, for
+both trainers, so that neither is charged for starting processes and engines, importing
+torch's compiler (the first Adam) or warming caches. The whole run, start-up included
+(everything `vin train` does; for SB3 the vector env, the model and ``learn``), is printed
+too. SB3 runs twice: with torch's default thread count (what a
 user gets) and with one thread, as `vin train` uses, so the learners compare like for like.
 `vin train` runs twice too: as installed (the update overlapped with the next rollout, bf16
 convolutions where the CPU has them) and with ``overlap=False, precision="fp32"``, the
@@ -21,14 +25,16 @@ and the ratio's range over the repeats (each repeat's runs side by side).
 from __future__ import annotations
 
 import argparse
+import csv
 import os
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
 
-from vin_doom.agents.a2c import A2CConfig, train
+from vin_doom.agents.a2c import PROGRESS_NAME, A2CConfig, train
 from vin_doom.agents.models import make_model
 from vin_doom.vector import make_vector_env
 from vin_doom.wrappers import make_training_env
@@ -36,7 +42,25 @@ from vin_doom.wrappers import make_training_env
 FRAME_SKIP = 4
 
 
-def vin_fps(frames: int, envs: int, steps: int, overlap: bool, precision: str) -> float:
+class Rate:
+    """Game frames and seconds of one run: whole (start-up included) and steady state."""
+
+    def __init__(self, frames: int, seconds: float, marks: list[tuple[float, int]]) -> None:
+        self.total = frames / seconds
+        # marks: (seconds since the run started, game frames done) after some updates
+        (t0, f0), (t1, f1) = marks[0], marks[-1]
+        self.steady = (f1 - f0) / (t1 - t0)
+
+
+def steady_marks(marks: list[tuple[float, int]], warmup: float) -> list[tuple[float, int]]:
+    """The marks from the first one past ``warmup`` of the frames on."""
+    budget = marks[-1][1]
+    return [m for m in marks if m[1] >= warmup * budget]
+
+
+def vin_rate(
+    frames: int, envs: int, steps: int, overlap: bool, precision: str, warmup: float
+) -> Rate:
     out = tempfile.mkdtemp(prefix="vin-train-bench-")
     config = A2CConfig(
         model="a2c",
@@ -50,11 +74,15 @@ def vin_fps(frames: int, envs: int, steps: int, overlap: bool, precision: str) -
     )
     started = time.perf_counter()
     result = train(config, progress=False)
-    return result.game_frames / (time.perf_counter() - started)
+    seconds = time.perf_counter() - started
+    with (Path(out) / PROGRESS_NAME).open() as rows:  # a row every log_every updates
+        marks = [(float(r["wall_time"]), int(r["game_frames"])) for r in csv.DictReader(rows)]
+    return Rate(result.game_frames, seconds, steady_marks(marks, warmup))
 
 
-def sb3_fps(frames: int, envs: int, steps: int, threads: int) -> float:
+def sb3_rate(frames: int, envs: int, steps: int, threads: int, warmup: float) -> Rate:
     from stable_baselines3 import A2C
+    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
     from stable_baselines3.common.vec_env import SubprocVecEnv
@@ -69,6 +97,21 @@ def sb3_fps(frames: int, envs: int, steps: int, threads: int) -> float:
         def forward(self, observations: torch.Tensor) -> torch.Tensor:
             return self.net.hidden(self.net.features(observations))  # SB3 scaled to [0, 1]
 
+    class Marks(BaseCallback):
+        """(seconds, game frames) after each update, as vin's progress rows."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.marks: list[tuple[float, int]] = []
+
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_rollout_start(self) -> None:  # the previous rollout's update is done
+            self.marks.append((time.perf_counter(), self.num_timesteps * FRAME_SKIP))
+
+    torch.set_num_threads(threads)
+    started = time.perf_counter()
     vec = make_vec_env(
         make_training_env,
         n_envs=envs,
@@ -83,24 +126,28 @@ def sb3_fps(frames: int, envs: int, steps: int, threads: int) -> float:
         seed=0,
         device="cpu",
     )
-    torch.set_num_threads(threads)
-    started = time.perf_counter()
-    model.learn(total_timesteps=frames // FRAME_SKIP)
-    seconds = time.perf_counter() - started
+    marks = Marks()
+    model.learn(total_timesteps=frames // FRAME_SKIP, callback=marks)
+    ended = time.perf_counter()
     vec.close()
-    return model.num_timesteps * FRAME_SKIP / seconds
+    done = model.num_timesteps * FRAME_SKIP
+    steady = steady_marks([*marks.marks, (ended, done)], warmup)
+    return Rate(done, ended - started, steady)
 
 
-def random_fps(frames: int, envs: int) -> float:
+def random_rate(frames: int, envs: int, warmup: float) -> Rate:
+    started = time.perf_counter()
     vec = make_vector_env("1bed", num_envs=envs, seed=0)
     rng = np.random.default_rng(0)
-    started = time.perf_counter()
     vec.reset(seed=0)
-    for _ in range(frames // (FRAME_SKIP * envs)):
+    marks = []
+    steps = frames // (FRAME_SKIP * envs)
+    for step in range(steps):
         vec.step(rng.integers(0, 3, envs))
+        marks.append((time.perf_counter(), (step + 1) * FRAME_SKIP * envs))
     seconds = time.perf_counter() - started
     vec.close()
-    return frames / seconds
+    return Rate(steps * FRAME_SKIP * envs, seconds, steady_marks(marks, warmup))
 
 
 def main() -> None:
@@ -109,38 +156,49 @@ def main() -> None:
     parser.add_argument("--envs", type=int, default=2)
     parser.add_argument("--steps", type=int, default=20)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument(
+        "--warmup", type=float, default=0.1, help="share of the frames left out of the steady rate"
+    )
     args = parser.parse_args()
     print(
         f"{args.frames} game frames, {args.envs} envs, n-steps {args.steps}, "
-        f"{args.repeats} repeats, {os.cpu_count()} cores"
+        f"{args.repeats} repeats, {os.cpu_count()} cores; game frames/s"
     )
     threads = torch.get_num_threads()  # vin train sets 1 for the whole process
-    frames, envs, steps = args.frames, args.envs, args.steps
+    frames, envs, steps, warmup = args.frames, args.envs, args.steps, args.warmup
     setups = {
-        "random actions (ceiling)": lambda: random_fps(frames, envs),
-        "vin train (as installed)": lambda: vin_fps(frames, envs, steps, True, "auto"),
-        "vin train --no-overlap, fp32": lambda: vin_fps(frames, envs, steps, False, "fp32"),
-        f"SB3 A2C, {threads} threads (default)": lambda: sb3_fps(frames, envs, steps, threads),
-        "SB3 A2C, 1 thread": lambda: sb3_fps(frames, envs, steps, 1),
+        "random actions (ceiling)": lambda: random_rate(frames, envs, warmup),
+        "vin train (as installed)": lambda: vin_rate(frames, envs, steps, True, "auto", warmup),
+        "vin train --no-overlap, fp32": lambda: vin_rate(
+            frames, envs, steps, False, "fp32", warmup
+        ),
+        f"SB3 A2C, {threads} threads (default)": lambda: sb3_rate(
+            frames, envs, steps, threads, warmup
+        ),
+        "SB3 A2C, 1 thread": lambda: sb3_rate(frames, envs, steps, 1, warmup),
     }
     names = list(setups)
-    fps: dict[str, list[float]] = {name: [] for name in names}
+    rates: dict[str, list[Rate]] = {name: [] for name in names}
     for repeat in range(args.repeats):
         for name in names[repeat % len(names) :] + names[: repeat % len(names)]:
-            fps[name].append(setups[name]())
+            rates[name].append(setups[name]())
             torch.set_num_threads(threads)
-    for name in names:
-        runs = " ".join(f"{f:.0f}" for f in fps[name])
-        print(f"  {name:34s} {np.median(fps[name]):7.0f} game frames/s  ({runs})")
     ours, strict = names[1], names[2]
-    for mine in (ours, strict):
-        for theirs in names[3:]:
-            ratios = np.divide(fps[mine], fps[theirs])
-            print(
-                f"{mine} / {theirs}: {np.median(fps[mine]) / np.median(fps[theirs]):.2f}x "
-                f"(per repeat {ratios.min():.2f}-{ratios.max():.2f})"
-            )
-    print(f"{ours} / ceiling: {np.median(fps[ours]) / np.median(fps[names[0]]):.2f}")
+    for kind in ("steady", "total"):
+        fps = {name: [getattr(r, kind) for r in rates[name]] for name in names}
+        title = "steady state" if kind == "steady" else "whole run, start-up included"
+        print(f"{title}:")
+        for name in names:
+            runs = " ".join(f"{f:.0f}" for f in fps[name])
+            print(f"  {name:34s} {np.median(fps[name]):7.0f}  ({runs})")
+        for mine in (ours, strict):
+            for theirs in names[3:]:
+                ratios = np.divide(fps[mine], fps[theirs])
+                print(
+                    f"  {mine} / {theirs}: {np.median(fps[mine]) / np.median(fps[theirs]):.2f}x "
+                    f"(per repeat {ratios.min():.2f}-{ratios.max():.2f})"
+                )
+        print(f"  {ours} / ceiling: {np.median(fps[ours]) / np.median(fps[names[0]]):.2f}")
 
 
 if __name__ == "__main__":

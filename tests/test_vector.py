@@ -200,6 +200,22 @@ def test_an_env_that_fails_to_build_in_a_worker_is_raised_here():
     assert not set(multiprocessing.active_children()) - before
 
 
+class BiggerImage(Counter):
+    observation_space = spaces.Dict(
+        {
+            "count": spaces.Box(0, 10_000, (2,), np.int64),
+            "image": spaces.Box(0, 255, (3, 5), np.uint8),
+        }
+    )
+
+
+def test_an_env_whose_space_differs_from_env_0s_is_an_error_here():
+    before = set(multiprocessing.active_children())
+    with pytest.raises(ValueError, match=r"env 1's observation space .* does not match env 0's"):
+        VinVectorEnv([Counter, BiggerImage], context=FORK)
+    assert not set(multiprocessing.active_children()) - before
+
+
 def test_killed_worker_is_an_error_not_a_hang():
     envs = VinVectorEnv(counters(4), context=FORK, workers=2)
     envs.reset(seed=0)

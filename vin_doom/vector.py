@@ -167,6 +167,8 @@ class VinVectorEnv(VectorEnv):
         self._raw_actions = isinstance(self.single_action_space, _ARRAY_SPACES)
 
         ctx = multiprocessing.get_context(context)
+        if ctx.get_start_method() == "forkserver":
+            _preload_in_forkserver(ctx)
         obs_memory = create_shared_memory(self.single_observation_space, self.num_envs, ctx)
         self._obs = read_from_shared_memory(
             self.single_observation_space, obs_memory, self.num_envs
@@ -203,7 +205,10 @@ class VinVectorEnv(VectorEnv):
                         child_conn,
                         parent_conn,
                         (obs_memory, reward_memory, done_memory),
-                        self.single_observation_space,
+                        # not the space itself: a Box pickles its bounds (113 KB for 4x84x84),
+                        # more than a pipe holds, so each start would wait for its worker's
+                        # imports and the workers would start one after another
+                        _layout(self.single_observation_space),
                         self.num_envs,
                         all_infos,
                         self.worker_cores[k],
@@ -505,13 +510,38 @@ def _write(view: Any, index: int, value: Any) -> None:
         view[index] = value
 
 
+#: Imported once by the fork server (when vin-doom starts it), so that each worker it forks
+#: has them already: a second vector env in one process started in 0.04 s instead of 0.45.
+_FORKSERVER_PRELOAD = ("vin_doom.vector", "vin_doom.scene_set", "vin_doom.wrappers", "vizdoom")
+
+
+def _preload_in_forkserver(ctx: Any) -> None:
+    """Add `_FORKSERVER_PRELOAD` to the fork server's preload list, keeping the caller's
+    (no effect once the server runs)."""
+    from multiprocessing import forkserver
+
+    current = list(getattr(forkserver._forkserver, "_preload_modules", []))
+    missing = [name for name in _FORKSERVER_PRELOAD if name not in current]
+    if missing:
+        ctx.set_forkserver_preload(current + missing)
+
+
+def _layout(space: gym.Space) -> Any:
+    """What fixes a space's shared-memory batch: the shape and dtype of each leaf."""
+    if isinstance(space, spaces.Dict):
+        return tuple((key, _layout(sub)) for key, sub in space.spaces.items())
+    if isinstance(space, spaces.Tuple):
+        return tuple(_layout(sub) for sub in space.spaces)
+    return tuple(space.shape or ()), np.dtype(space.dtype).str
+
+
 def _worker(
     first: int,
     make_envs: CloudpickleWrapper,
     conn: Connection,
     parent_conn: Connection,
     memory: tuple[Any, Any, Any],
-    observation_space: gym.Space,
+    layout: Any,
     num_envs: int,
     all_infos: bool,
     core: int | None,
@@ -525,12 +555,18 @@ def _worker(
         with contextlib.suppress(OSError):  # a core taken away since: run unpinned
             os.sched_setaffinity(0, {core})
     obs_memory, reward_memory, done_memory = memory
-    obs = read_from_shared_memory(observation_space, obs_memory, num_envs)
     rewards = np.frombuffer(reward_memory, np.float64)
     terminated, truncated = np.frombuffer(done_memory, np.bool_).reshape(2, -1)
     envs: list[gym.Env] = []
     try:
         envs = make_envs()
+        for j, env in enumerate(envs):
+            if _layout(env.observation_space) != layout:
+                raise ValueError(
+                    f"env {first + j}'s observation space {env.observation_space} does not "
+                    f"match env 0's (shapes and dtypes {layout})"
+                )
+        obs = read_from_shared_memory(envs[0].observation_space, obs_memory, num_envs)
         action_space = envs[0].action_space
         autoreset = [False] * len(envs)
         conn.send_bytes(b"")  # ready
