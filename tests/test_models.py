@@ -19,7 +19,7 @@ from vin_doom.agents import (
     count_parameters,
     make_model,
 )
-from vin_doom.agents.models import native_bf16, resolve_precision
+from vin_doom.agents.models import native_bf16, resolve_precision, traced
 
 FRAMES = 4
 SIZE = (84, 84)
@@ -107,6 +107,27 @@ def test_act_samples_the_policy_and_returns_the_value(name):
     freq = torch.bincount(action, minlength=3).float() / 2000
     probs = torch.softmax(logits[0], dim=0)
     assert (freq - probs).abs().max() < 0.05, (freq, probs)  # 5 sigma at n=2000
+
+
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+@pytest.mark.parametrize("name", NAMES)
+def test_traced_forward_computes_the_models_numbers_and_follows_its_weights(name, precision):
+    model = fresh(name)
+    model.precision = precision
+    if name == "ats":
+        with torch.no_grad():
+            model.tutor.attention.gamma.fill_(0.5)  # the attention block contributes
+    policy = traced(model, frames(2))
+    assert policy is not model  # a trace, not the eager fallback
+    with torch.no_grad():
+        x = frames(2)
+        for got, expected in zip(policy(x), model(x), strict=True):
+            assert torch.equal(got, expected)
+        for p in model.parameters():  # what the trainer's weight copy does
+            p.add_(0.01 * torch.randn_like(p))
+        x = frames(2)
+        for got, expected in zip(policy(x), model(x), strict=True):
+            assert torch.equal(got, expected)
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -59,7 +59,13 @@ from vin_doom.agents.checkpoint import (
     set_rng_state,
     tutor_state,
 )
-from vin_doom.agents.models import ActorCritic, TutorStudentNet, resolve_precision
+from vin_doom.agents.models import (
+    ActorCritic,
+    TutorStudentNet,
+    resolve_precision,
+    sample_action,
+    traced,
+)
 
 log = logging.getLogger(__name__)
 
@@ -346,6 +352,7 @@ def train(
     # The rollout's policy: the learner itself, or (overlap) a copy that lags one update
     # behind while the learner trains on the previous rollout in a background thread.
     actor = _behaviour_copy(model) if config.overlap else model
+    policy = traced(actor, torch.zeros((n, *obs_shape), dtype=torch.uint8))
     learner = ThreadPoolExecutor(1, thread_name_prefix="vin-learner") if config.overlap else None
     pending: Future[dict[str, float]] | None = None
     update = submitted = start_update
@@ -428,7 +435,7 @@ def train(
                     valid = ~next_autoreset  # False: the env autoresets, action ignored
                     rollout.valid[step] = valid
                     with torch.no_grad():
-                        action, log_prob, value = actor.act(next_obs)
+                        action, log_prob, value = sample_action(*policy(next_obs))
                     rollout.actions[step] = action
                     rollout.log_probs[step] = log_prob
                     rollout.values[step] = value
@@ -442,7 +449,7 @@ def train(
                     recent.extend(finished)
                     episodes += len(finished)
                 with torch.no_grad():  # -- n-step returns (A2C: no GAE) ----------------
-                    next_value = actor.get_value(next_obs).flatten()
+                    next_value = policy(next_obs)[1].flatten()
                 rollout.returns = n_step_returns(
                     rollout.rewards,
                     rollout.values,

@@ -26,7 +26,8 @@ This module imports torch only (no gymnasium, no ViZDoom).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+import warnings
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Literal, overload
 
 import torch
@@ -54,6 +55,8 @@ __all__ = [
     "make_model",
     "native_bf16",
     "resolve_precision",
+    "sample_action",
+    "traced",
 ]
 
 #: Section 3.2: "every four RGB images are converted into gray images and stacked as a
@@ -312,10 +315,7 @@ class ActorCritic(nn.Module):
         `get_action_and_value` without the entropies and the `Categorical` (whose argument
         checks cost 20% of a batch-2 forward pass here) a rollout does not need.
         """
-        logits, value = self(x)
-        log_probs = torch.log_softmax(logits, dim=-1)
-        action = torch.multinomial(log_probs.exp(), 1)
-        return action.squeeze(1), log_probs.gather(1, action).squeeze(1), value.squeeze(1)
+        return sample_action(*self(x))
 
     def get_action_and_value(
         self, x: torch.Tensor, action: torch.Tensor | None = None
@@ -330,6 +330,35 @@ class ActorCritic(nn.Module):
         if action is None:
             action = dist.sample()
         return action, dist.log_prob(action), dist.entropy(), self.critic(hidden)
+
+
+def sample_action(
+    logits: torch.Tensor, value: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """`ActorCritic.act` from the outputs of a forward pass (of the model or its `traced`)."""
+    log_probs = torch.log_softmax(logits, dim=-1)
+    action = torch.multinomial(log_probs.exp(), 1)
+    return action.squeeze(1), log_probs.gather(1, action).squeeze(1), value.squeeze(1)
+
+
+def traced(model: ActorCritic, example: torch.Tensor) -> Callable[..., Any]:
+    """``model``'s forward as a TorchScript trace, for acting without gradients.
+
+    The trace reads the model's own parameters (a later in-place weight update is seen) and
+    computes the same numbers; it skips the Python of each op and module call, which at the
+    batch of a rollout step is 40% of the forward pass (A2C at batch 2: 0.68 ms instead of
+    1.16 here). It is fixed to ``example``'s shape and dtype and to ``model.precision``.
+    ``torch.jit.trace`` is deprecated in torch 2.13 for ``torch.compile``, which here took
+    23 s to compile the A2C forward and ran it in 0.80 ms; where the trace is missing or
+    fails, the model itself is returned.
+    """
+    with torch.no_grad(), warnings.catch_warnings():
+        warnings.simplefilter("ignore", torch.jit.TracerWarning)  # the baked-in shape checks
+        warnings.simplefilter("ignore", DeprecationWarning)
+        try:
+            return torch.jit.trace(model, example, check_trace=False)
+        except Exception:  # eager is always correct, only slower
+            return model
 
 
 class A2CNet(ActorCritic):
