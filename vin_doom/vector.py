@@ -267,14 +267,14 @@ class VinVectorEnv(VectorEnv):
                 raise ValueError(
                     f"actions of shape {batch.shape}, expected {self.action_space.shape}"
                 )
-            for k in self._send_order():
-                block = self.worker_envs[k]
-                self._send(k, _STEP + batch[block.start : block.stop].tobytes())
+            messages = [_STEP + batch[b.start : b.stop].tobytes() for b in self.worker_envs]
         else:
             single = list(iterate(self.action_space, actions))
-            for k in self._send_order():
-                block = self.worker_envs[k]
-                self._send(k, _STEP_PICKLED + pickle.dumps(single[block.start : block.stop]))
+            messages = [
+                _STEP_PICKLED + pickle.dumps(single[b.start : b.stop]) for b in self.worker_envs
+            ]
+        for k in self._send_order():
+            self._send(k, messages[k])
         infos = self._gather(range(len(self.worker_envs)))
         return (
             self._observations(),
