@@ -16,8 +16,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from vin_doom.build import BuildOptions, build_folder, find_plans
-from vin_doom.engine import Engine
+from vin_doom.build.scenes import BuildOptions, build_folder, find_plans
+from vin_doom.doom.engine import Engine
 
 
 def timed_build(plans: list[Path], jobs: int, view: bool) -> tuple[float, Path]:

@@ -8,7 +8,7 @@ actions from a fixed seed, warm-up steps not timed, episode ends handled (new
 episode / reset) inside the timed loop:
 
   raw         `vizdoom.DoomGame` from the scene's .cfg (started through
-              `vin_doom.engine.Engine` so nothing is left in the cwd) with RGB,
+              `vin_doom.doom.engine.Engine` so nothing is left in the cwd) with RGB,
               depth and labels buffers: make_action + get_state per step
   env         `VinEnv` (observations rgb, depth, labels, pose): step()
   training    `make_training_env` (rgb only -> grayscale 84x84, 4 stacked)
@@ -53,11 +53,11 @@ import numpy as np
 import vizdoom as vzd
 from gymnasium.vector import AsyncVectorEnv, VectorEnv
 
-from vin_doom.engine import Engine
-from vin_doom.env import RESOLUTIONS, VinEnv
-from vin_doom.scene import load_scene
-from vin_doom.vector import VinVectorEnv, make_env_fns
-from vin_doom.wrappers import make_training_env
+from vin_doom.doom.engine import Engine
+from vin_doom.envs.env import RESOLUTIONS, VinEnv
+from vin_doom.envs.scene import load_scene
+from vin_doom.envs.vector import VinVectorEnv, make_env_fns
+from vin_doom.envs.wrappers import make_training_env
 
 FRAME_SKIP = 4
 RESOLUTION = (160, 120)

@@ -36,8 +36,8 @@ import torch
 
 from vin_doom.agents.a2c import PROGRESS_NAME, A2CConfig, train
 from vin_doom.agents.models import make_model
-from vin_doom.vector import make_vector_env
-from vin_doom.wrappers import make_training_env
+from vin_doom.envs.vector import make_vector_env
+from vin_doom.envs.wrappers import make_training_env
 
 FRAME_SKIP = 4
 

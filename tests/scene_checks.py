@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
-from vin_doom.engine import Engine
-from vin_doom.oracle import GeodesicOracle
-from vin_doom.scenario import MAP_EXIT_REWARD, read_scene_info
+from vin_doom.doom.engine import Engine
+from vin_doom.doom.scenario import MAP_EXIT_REWARD, read_scene_info
+from vin_doom.world.oracle import GeodesicOracle
 
 FRAME_SKIP = 4
 MAX_STEPS = 525  # the 2100-tic timeout at frame skip 4

@@ -109,7 +109,7 @@ def _save(image: Image.Image, path: Path) -> Path:
 @pytest.mark.engine
 def test_image_plans_bad_and_good_in_one_batch(tmp_path):
     """Real image plans: a generated plan with a goal marker builds; bad images fail alone."""
-    from vin_doom.plan_generator import generate_plan
+    from vin_doom.plans.generator import generate_plan
 
     plans = tmp_path / "plans"
     plans.mkdir()

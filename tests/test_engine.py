@@ -10,8 +10,8 @@ import sys
 import pytest
 from conftest import REPO, gone
 
-from vin_doom.engine import Engine, EngineCrashedError
-from vin_doom.env import VinEnv
+from vin_doom.doom.engine import Engine, EngineCrashedError
+from vin_doom.envs.env import VinEnv
 
 pytestmark = pytest.mark.engine
 WADS = REPO / "wads"
@@ -30,7 +30,7 @@ def test_engine_dies_with_its_python_parent(tmp_path):
     """A ViZDoom child ignores SIGTERM and outlives a killed parent unless told not to."""
     script = (
         "import sys, time\n"
-        "from vin_doom.engine import Engine\n"
+        "from vin_doom.doom.engine import Engine\n"
         f"engine = Engine({str(WADS / '1bed.cfg')!r})\n"
         "print(engine.pid, flush=True)\n"
         "time.sleep(120)\n"

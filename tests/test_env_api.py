@@ -14,15 +14,15 @@ import numpy as np
 import pytest
 
 import vin_doom
-from vin_doom.oracle import GeodesicOracle
-from vin_doom.vector import make_vector_env
-from vin_doom.wrappers import (
+from vin_doom.envs.vector import make_vector_env
+from vin_doom.envs.wrappers import (
     GrayscaleFrame,
     PixelObservation,
     ResizeFrame,
     make_training_env,
     wrap_for_training,
 )
+from vin_doom.world.oracle import GeodesicOracle
 
 IDS = [k for k in gym.registry if k.startswith("vin_doom/")]
 TURN_LEFT = 1  # never moves: cannot reach the goal by chance
@@ -66,7 +66,7 @@ def wait_gone(pids: set[int], timeout: float = 5.0) -> set[int]:
 @pytest.fixture
 def make_env(in_tmp_cwd):
     """``make_env(**kwargs)`` -> a `VinEnv` on 1bed, closed after the test."""
-    from vin_doom.env import VinEnv
+    from vin_doom.envs.env import VinEnv
 
     made = []
 
@@ -88,7 +88,7 @@ def test_registered_ids():
     assert gym.spec("vin_doom/VIN-3bed-v0").kwargs == {"scene": "3bed"}
     for env_id in IDS:
         spec = gym.spec(env_id)
-        assert spec.entry_point == "vin_doom.env:VinEnv"
+        assert spec.entry_point == "vin_doom.envs.env:VinEnv"
         assert spec.max_episode_steps is None  # the env truncates; no TimeLimit from make
 
 
@@ -175,7 +175,7 @@ def test_observation_subsets(make_env):
     ],
 )
 def test_invalid_arguments(kwargs, message, in_tmp_cwd):
-    from vin_doom.env import VinEnv
+    from vin_doom.envs.env import VinEnv
 
     with pytest.raises(ValueError, match=message):
         VinEnv("1bed", **kwargs)
@@ -382,7 +382,7 @@ def test_vector_env_raw_and_seeded(in_tmp_cwd):
 
 @pytest.mark.engine
 def test_no_files_and_close_frees_the_engine(in_tmp_cwd):
-    from vin_doom.env import VinEnv
+    from vin_doom.envs.env import VinEnv
 
     before = vizdoom_children()
     env = VinEnv("1bed")

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from conftest import REPO
 
-from vin_doom.env import GOAL_THING, VinEnv
-from vin_doom.oracle import GeodesicOracle
-from vin_doom.placement import GOAL_RADIUS
+from vin_doom.envs.env import GOAL_THING, VinEnv
+from vin_doom.world.oracle import GeodesicOracle
+from vin_doom.world.placement import GOAL_RADIUS
 
 pytestmark = pytest.mark.engine
 WADS = REPO / "wads"

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from vin_doom.experiments import (
+from vin_doom.experiments.paper import (
     ExperimentConfig,
     parse_pair,
     parse_sets,

@@ -1,4 +1,4 @@
-"""Tests for vin_doom.geometry: grid -> wall loops, loop validation."""
+"""Tests for vin_doom.world.geometry: grid -> wall loops, loop validation."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from vin_doom import geometry
-from vin_doom.geometry import (
+from vin_doom.world import geometry
+from vin_doom.world.geometry import (
     DEFAULT_SIMPLIFY_TOLERANCE,
     GeometryError,
     Loop,
@@ -22,7 +22,7 @@ from vin_doom.geometry import (
     validate_loops,
     wall_loops,
 )
-from vin_doom.grid import remove_diagonal_contacts
+from vin_doom.world.grid import remove_diagonal_contacts
 
 CELL = 8
 MAX_SIDE = 24

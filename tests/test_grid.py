@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from vin_doom.grid import (
+from vin_doom.plans.plan import PlanError, PlanMask
+from vin_doom.world.grid import (
     NavGrid,
     geodesic_distance,
     grid_from_mask,
@@ -9,7 +10,6 @@ from vin_doom.grid import (
     remove_diagonal_contacts,
     resample,
 )
-from vin_doom.plan import PlanError, PlanMask
 
 
 def room_mask(height=40, width=60, units_per_px=8.0, **kw) -> PlanMask:
@@ -110,7 +110,7 @@ def test_geodesic_distance_goes_around_walls():
 
 
 def test_small_wall_specks_become_floor_but_pillars_stay():
-    from vin_doom.grid import fill_specks
+    from vin_doom.world.grid import fill_specks
 
     free = np.zeros((30, 30), bool)
     free[2:28, 2:28] = True

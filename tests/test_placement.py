@@ -1,8 +1,9 @@
 import numpy as np
 import pytest
 
-from vin_doom.grid import NavGrid, geodesic_distance
-from vin_doom.placement import (
+from vin_doom.plans.plan import PlanError
+from vin_doom.world.grid import NavGrid, geodesic_distance
+from vin_doom.world.placement import (
     MIN_GOAL_CLEARANCE,
     MIN_START_GOAL_DISTANCE,
     START_CLEARANCE,
@@ -10,7 +11,6 @@ from vin_doom.placement import (
     line_of_sight,
     place,
 )
-from vin_doom.plan import PlanError
 
 
 def two_room_grid() -> NavGrid:

@@ -3,14 +3,15 @@ import pytest
 from conftest import reference_path
 from scipy import ndimage
 
-from vin_doom.grid import grid_from_mask
-from vin_doom.plan import PlanError, load_plan
-from vin_doom.plan_ascii import (
+from vin_doom.plans.ascii import (
     GRID_CELL_UNITS,
     MASK_UNITS_PER_PX,
     ascii_to_mask,
     parse_ascii_grid,
 )
+from vin_doom.plans.load import load_plan
+from vin_doom.plans.plan import PlanError
+from vin_doom.world.grid import grid_from_mask
 
 PX_PER_CELL = GRID_CELL_UNITS // MASK_UNITS_PER_PX
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import ndimage as ndi
 
-from vin_doom.plan_generator import generate_plan, generate_plan_set, plan_seed
+from vin_doom.plans.generator import generate_plan, generate_plan_set, plan_seed
 
 CASES = [(k, seed) for k in (1, 2, 3, 4) for seed in (0, 1, 7)]
 

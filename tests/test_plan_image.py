@@ -11,9 +11,10 @@ from PIL import Image, ImageDraw
 from scipy import ndimage as ndi
 from skimage.draw import polygon
 
-from vin_doom import plan_image
-from vin_doom.plan import DEFAULT_UNITS_PER_M, PlanError, PlanMask, load_plan
-from vin_doom.plan_image import image_to_mask, load_image_plan
+from vin_doom.plans import image as plan_image
+from vin_doom.plans.image import image_to_mask, load_image_plan
+from vin_doom.plans.load import load_plan
+from vin_doom.plans.plan import DEFAULT_UNITS_PER_M, PlanError, PlanMask
 
 WALL = (112, 113, 118)  # the references' wall grey (slightly blue)
 WALL_EDGE = (68, 68, 70)

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from vin_doom.plan_generator import generate_plan
-from vin_doom.plan_image import image_to_mask
+from vin_doom.plans.generator import generate_plan
+from vin_doom.plans.image import image_to_mask
 
 
 @pytest.mark.parametrize("bedrooms", [1, 2, 3, 4])

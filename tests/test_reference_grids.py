@@ -6,7 +6,7 @@ import pytest
 from conftest import reference_path
 from scene_checks import oracle_episodes_everywhere
 
-from vin_doom.build import BuildOptions, build_folder
+from vin_doom.build.scenes import BuildOptions, build_folder
 
 pytestmark = pytest.mark.engine
 

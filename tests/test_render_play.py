@@ -1,4 +1,5 @@
-"""Episode pictures (`vin_doom.render`) and recording them (`vin_doom.play`, `vin play`)."""
+"""Episode pictures (`vin_doom.envs.render`) and recording them (`vin_doom.envs.play`,
+`vin play`)."""
 
 from __future__ import annotations
 
@@ -13,13 +14,13 @@ import pytest
 from conftest import vin
 from PIL import Image, ImageSequence
 
-from vin_doom import render
-from vin_doom.env import VinEnv
-from vin_doom.geometry import wall_loops
-from vin_doom.play import OracleAgent, RandomAgent, record_episodes, save_animation
-from vin_doom.preview import TITLE_HEIGHT, TOP_VIEW_SIDE, top_view
-from vin_doom.render import PATH, PLAYER, VIEW_SIZE, render_frame, scene_map
-from vin_doom.scenario import read_scene_info
+from vin_doom.build.preview import TITLE_HEIGHT, TOP_VIEW_SIDE, top_view
+from vin_doom.doom.scenario import read_scene_info
+from vin_doom.envs import render
+from vin_doom.envs.env import VinEnv
+from vin_doom.envs.play import OracleAgent, RandomAgent, record_episodes, save_animation
+from vin_doom.envs.render import PATH, PLAYER, VIEW_SIZE, render_frame, scene_map
+from vin_doom.world.geometry import wall_loops
 
 WADS = Path(__file__).resolve().parents[1] / "wads"
 FRAME_SHAPE = (VIEW_SIZE[1], VIEW_SIZE[0] + VIEW_SIZE[1], 3)

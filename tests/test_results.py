@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from vin_doom.agents.a2c import CSV_FIELDS
-from vin_doom.results import (
+from vin_doom.experiments.results import (
     frames_to_threshold,
     plot_panels,
     read_curve,

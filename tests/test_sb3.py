@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from vin_doom.wrappers import wrap_for_training
+from vin_doom.envs.wrappers import wrap_for_training
 
 sb3 = pytest.importorskip(
     "stable_baselines3", reason="stable-baselines3 is a test extra: pip install -e '.[test]'"

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 import vizdoom as vzd
 
-from vin_doom.build import build_scene
-from vin_doom.engine import Engine
-from vin_doom.oracle import GeodesicOracle
-from vin_doom.scenario import EPISODE_TIMEOUT_TICS, MAP_EXIT_REWARD, read_scene_info
+from vin_doom.build.scenes import build_scene
+from vin_doom.doom.engine import Engine
+from vin_doom.doom.scenario import EPISODE_TIMEOUT_TICS, MAP_EXIT_REWARD, read_scene_info
+from vin_doom.world.oracle import GeodesicOracle
 
 pytestmark = pytest.mark.engine
 

@@ -7,7 +7,7 @@ import shutil
 import pytest
 from conftest import REPO
 
-from vin_doom.scene import SceneNotFoundError, list_scenes, load_scene
+from vin_doom.envs.scene import SceneNotFoundError, list_scenes, load_scene
 
 WADS = REPO / "wads"
 

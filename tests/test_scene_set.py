@@ -12,8 +12,8 @@ from conftest import REPO, gone
 
 from vin_doom.agents.a2c import A2CConfig
 from vin_doom.agents.evaluate import format_scene_table, to_json
-from vin_doom.scene import SceneNotFoundError, is_scene_set, load_scene, resolve_scenes
-from vin_doom.scene_set import SceneSetEnv
+from vin_doom.envs.scene import SceneNotFoundError, is_scene_set, load_scene, resolve_scenes
+from vin_doom.envs.scene_set import SceneSetEnv
 
 WADS = REPO / "wads"
 PAIR = "1bed-01,1bed-02"
@@ -88,7 +88,7 @@ def test_set_env_is_lazy_and_bounds_the_pose_by_the_largest_scene():
 
 
 def test_training_env_on_a_set():
-    from vin_doom.wrappers import make_training_env
+    from vin_doom.envs.wrappers import make_training_env
 
     env = make_training_env(PAIR, wads_dir=WADS)
     try:
@@ -180,12 +180,12 @@ def test_train_on_a_set_then_eval_each_scene(in_tmp_cwd, monkeypatch):
     """A tiny run on the set (in-process, one env), then `vin eval --scenes` with short
     episodes: a row per scene, the pooled row, and the JSON file."""
     from typer.testing import CliRunner
+    from vin_doom.cli import app
 
     from vin_doom.agents import evaluate as evaluate_module
     from vin_doom.agents.a2c import train
-    from vin_doom.cli import app
-    from vin_doom.vector import make_vector_env
-    from vin_doom.wrappers import make_training_env
+    from vin_doom.envs.vector import make_vector_env
+    from vin_doom.envs.wrappers import make_training_env
 
     def envs(config):
         return make_vector_env(

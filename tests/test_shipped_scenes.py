@@ -10,8 +10,14 @@ import pytest
 from conftest import REPO
 from scene_checks import oracle_episodes_everywhere
 
-from vin_doom.build import CANONICAL_SCENES, INDEX_FILE, SCENE_SUFFIXES, build_folder, find_plans
-from vin_doom.scenario import read_scene_info
+from vin_doom.build.scenes import (
+    CANONICAL_SCENES,
+    INDEX_FILE,
+    SCENE_SUFFIXES,
+    build_folder,
+    find_plans,
+)
+from vin_doom.doom.scenario import read_scene_info
 
 PLANS, WADS = REPO / "plans", REPO / "wads"
 SHIPPED = [f"{k}bed-{n:02d}" for k in range(1, 5) for n in range(1, 21)]

@@ -20,7 +20,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from test_env_api import vizdoom_children, wait_gone
 
-from vin_doom.vector import RemoteTraceback, VinVectorEnv, WorkerError, make_vector_env
+from vin_doom.envs.vector import RemoteTraceback, VinVectorEnv, WorkerError, make_vector_env
 
 STEPS = 50
 EPISODE = 10  # max_episode_steps of the engine tests: every env truncates at steps 10, 21, ...

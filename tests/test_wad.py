@@ -11,12 +11,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from omg.mapedit import MapEditor
 
-from vin_doom.engine import Engine
-from vin_doom.geometry import wall_loops
-from vin_doom.grid import NavGrid, remove_diagonal_contacts
-from vin_doom.placement import GOAL_RADIUS, Placement, Start, place
-from vin_doom.scenario import config_text
-from vin_doom.wad import (
+from vin_doom.doom.engine import Engine
+from vin_doom.doom.scenario import config_text
+from vin_doom.doom.wad import (
     FLAT_NAME,
     MAP_NAME,
     SPECIAL_W1_EXIT_LEVEL,
@@ -28,6 +25,9 @@ from vin_doom.wad import (
     exit_ring,
     write_wad,
 )
+from vin_doom.world.geometry import wall_loops
+from vin_doom.world.grid import NavGrid, remove_diagonal_contacts
+from vin_doom.world.placement import GOAL_RADIUS, Placement, Start, place
 
 
 def room_grid() -> NavGrid:

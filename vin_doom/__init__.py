@@ -12,7 +12,7 @@ Truncation is the env's own (``max_episode_steps``, default 2100 tics /
 adds no `TimeLimit`. ``gymnasium.make(id, max_episode_steps=N)`` still works: it
 adds gymnasium's `TimeLimit(N)`, which truncates first when N is below the env's
 own limit; to raise the limit pass ``frame_skip`` or use ``VinEnv(max_episode_steps=N)``.
-Vector envs: `vin_doom.vector.make_vector_env`, or ``gymnasium.make_vec(id, n,
+Vector envs: `vin_doom.envs.vector.make_vector_env`, or ``gymnasium.make_vec(id, n,
 vectorization_mode="async")``.
 """
 
@@ -31,7 +31,7 @@ def _register() -> None:
         if env_id not in _gym.registry:
             _gym.register(
                 env_id,
-                entry_point="vin_doom.env:VinEnv",
+                entry_point="vin_doom.envs.env:VinEnv",
                 kwargs={"scene": scene},
                 max_episode_steps=None,
                 reward_threshold=None,

@@ -204,7 +204,7 @@ class A2CConfig:
         resolve_precision(self.precision)  # ValueError when unknown
         if (self.tutor or self.freeze_tutor) and self.model == "a2c":
             raise ValueError("--tutor and --freeze-tutor need a ts or ats model (a2c has no tutor)")
-        from vin_doom.scene import SceneNotFoundError, is_scene_set, resolve_scenes
+        from vin_doom.envs.scene import SceneNotFoundError, is_scene_set, resolve_scenes
 
         if is_scene_set(self.scene):  # fail now, not in the env workers
             try:
@@ -232,8 +232,8 @@ class TrainResult:
 
 
 def make_training_envs(config: A2CConfig) -> VectorEnv:
-    """The default envs: `vin_doom.vector.make_vector_env` of training envs on the scene."""
-    from vin_doom.vector import make_vector_env
+    """The default envs: `vin_doom.envs.vector.make_vector_env` of training envs on the scene."""
+    from vin_doom.envs.vector import make_vector_env
 
     return make_vector_env(
         config.scene,

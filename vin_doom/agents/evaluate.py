@@ -74,7 +74,7 @@ def evaluate(
     "reward", "length_steps", "length_frames", "per_episode"}``; each metric is
     ``{"mean", "low", "high"}`` (95% CI). Lengths are in agent steps and in game frames
     (steps x the checkpoint's frame skip). ``make_env(config, scene)`` builds the env
-    (default `vin_doom.wrappers.make_training_env` with the checkpoint's preprocessing).
+    (default `vin_doom.envs.wrappers.make_training_env` with the checkpoint's preprocessing).
     Raises `CheckpointError` for an unusable checkpoint.
     """
     if episodes < 1:
@@ -150,7 +150,7 @@ def _evaluate_model(
 
 
 def _training_env(config: dict[str, Any], scene: str) -> gym.Env:
-    from vin_doom.wrappers import make_training_env
+    from vin_doom.envs.wrappers import make_training_env
 
     size = int(config["frame_size"])
     return make_training_env(
@@ -187,7 +187,7 @@ def evaluate_scenes(
     greedy: bool = False,
     make_env: Callable[[dict[str, Any], str], gym.Env] | None = None,
 ) -> dict[str, Any]:
-    """`evaluate` on each scene of ``pattern`` (see `vin_doom.scene.resolve_scenes`).
+    """`evaluate` on each scene of ``pattern`` (see `vin_doom.envs.scene.resolve_scenes`).
 
     Every scene gets the same episodes and seeds, so scenes compare on equal terms. The
     checkpoint is loaded once and each scene's env is closed before the next one starts.
@@ -196,7 +196,7 @@ def evaluate_scenes(
     scene to its `evaluate` result; ``success_rate`` (Wilson CI) and ``spl`` pool every
     episode of every scene.
     """
-    from vin_doom.scene import resolve_scenes
+    from vin_doom.envs.scene import resolve_scenes
 
     if episodes_per_scene < 1:
         raise ValueError("episodes must be >= 1")

@@ -13,7 +13,7 @@ All three share one convolutional feature extractor (Fig. 2a) and one actor-crit
   self-attention block `SelfAttention2d` (Eq. 3, Fig. 3).
 
 Observations are ``(N, C, H, W)`` stacks of grayscale frames (4 x 84 x 84 by default, what
-`vin_doom.wrappers.wrap_for_training` produces); uint8 input is scaled by 1/255 inside the
+`vin_doom.envs.wrappers.wrap_for_training` produces); uint8 input is scaled by 1/255 inside the
 model so the trainer can store and ship uint8 rollouts.
 
 The heads follow CleanRL's ``ppo_atari.py`` / ``a2c`` agents (orthogonal init, gain sqrt(2)
@@ -62,9 +62,9 @@ __all__ = [
 #: Section 3.2: "every four RGB images are converted into gray images and stacked as a
 #: four-channel input tensor". (Section 5.1 says three frames; the count is a parameter.)
 DEFAULT_IN_CHANNELS = 4
-#: (height, width) of each frame; `vin_doom.wrappers.TRAINING_SIZE`.
+#: (height, width) of each frame; `vin_doom.envs.wrappers.TRAINING_SIZE`.
 DEFAULT_FRAME_SIZE = (84, 84)
-#: The paper's actions: 0 move forward, 1 turn left, 2 turn right (`vin_doom.env.ACTIONS`).
+#: The paper's actions: 0 move forward, 1 turn left, 2 turn right (`vin_doom.envs.env.ACTIONS`).
 NUM_ACTIONS = 3
 #: Four convolution layers (Fig. 2a). The paper gives no sizes; these are the Atari (DQN)
 #: kernels/strides plus one more 3x3/1 layer: 84x84 -> 20 -> 9 -> 7 -> 5, i.e. a 64x5x5 map.

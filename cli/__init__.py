@@ -11,7 +11,7 @@ import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from vin_doom.plan import DEFAULT_UNITS_PER_M
+from vin_doom.plans.plan import DEFAULT_UNITS_PER_M
 
 app = typer.Typer(
     help="vin-doom: floor plans to ViZDoom navigation scenarios, and agents that learn them.",
@@ -54,7 +54,7 @@ def build_wads(
     ] = True,
 ) -> None:
     """Convert every floor plan in PLANS into wads/<scene>.wad, .cfg, .json and .png."""
-    from vin_doom.build import BuildOptions, build_folder, find_plans
+    from vin_doom.build.scenes import BuildOptions, build_folder, find_plans
 
     if plans.is_dir():
         plan_files = find_plans(plans)
@@ -116,7 +116,7 @@ def inspect(
     px_per_m: PxPerM = None,
 ) -> None:
     """Show what the converter understood of PLAN: scale, navigable area, pockets, goal."""
-    from vin_doom.inspection import inspect_plan
+    from vin_doom.build.inspection import inspect_plan
 
     try:
         report = inspect_plan(plan, units_per_m=units_per_m, px_per_m=px_per_m, mask_out=mask_out)
@@ -138,8 +138,8 @@ def play(
     fps: Annotated[float, typer.Option(help="Frames per second of the animation.", min=1)] = 12,
 ) -> None:
     """Record AGENT's episodes in SCENE (first-person view beside the map) to an animation."""
-    from vin_doom.env import VinEnv
-    from vin_doom.play import check_animation_path, make_agent, record_episodes, save_animation
+    from vin_doom.envs.env import VinEnv
+    from vin_doom.envs.play import check_animation_path, make_agent, record_episodes, save_animation
 
     try:
         check_animation_path(out)
@@ -168,7 +168,7 @@ def plans_generate(
     seed: Annotated[int, typer.Option(help="Seed of the whole set.")] = 0,
 ) -> None:
     """Generate apartment floor plans, drawn like real-estate plans, 1-4 bedrooms."""
-    from vin_doom.plan_generator import generate_plan_set
+    from vin_doom.plans.generator import generate_plan_set
 
     paths = generate_plan_set(out, per_set=per_set, seed=seed)
     console.print(f"wrote {len(paths)} plans to {out}/", highlight=False)
@@ -372,8 +372,8 @@ def eval_command(
         format_table,
         to_json,
     )
+    from vin_doom.envs.scene import is_scene_set
     from vin_doom.files import write_atomic
-    from vin_doom.scene import is_scene_set
 
     experiments = [
         name
@@ -385,9 +385,9 @@ def eval_command(
     if experiments:
         if checkpoint is not None or scenes is not None:
             _fail(f"{experiments[0]} trains its own runs: drop --checkpoint and --scenes")
-        from vin_doom.experiments import PAPER_PAIRS, ExperimentConfig
-        from vin_doom.experiments import scratch as run_scratch
-        from vin_doom.experiments import transfer as run_transfer
+        from vin_doom.experiments.paper import PAPER_PAIRS, ExperimentConfig
+        from vin_doom.experiments.paper import scratch as run_scratch
+        from vin_doom.experiments.paper import transfer as run_transfer
 
         config = ExperimentConfig(
             frames=frames,
@@ -408,7 +408,7 @@ def eval_command(
 
         try:
             if scratch:
-                from vin_doom.experiments import parse_sets
+                from vin_doom.experiments.paper import parse_sets
 
                 folder = run_scratch(parse_sets(scratch), config, out, say=say)
             else:

@@ -22,13 +22,13 @@ import vizdoom as vzd
 from gymnasium import spaces
 from scipy import ndimage
 
-from vin_doom.engine import Engine, EngineCrashedError
-from vin_doom.geometry import wall_loops
-from vin_doom.grid import geodesic_distance
-from vin_doom.placement import GOAL_RADIUS, MIN_START_GOAL_DISTANCE, START_CLEARANCE
-from vin_doom.scenario import config_text
-from vin_doom.scene import Scene, load_scene
-from vin_doom.wad import write_wad
+from vin_doom.doom.engine import Engine, EngineCrashedError
+from vin_doom.doom.scenario import config_text
+from vin_doom.doom.wad import write_wad
+from vin_doom.envs.scene import Scene, load_scene
+from vin_doom.world.geometry import wall_loops
+from vin_doom.world.grid import geodesic_distance
+from vin_doom.world.placement import GOAL_RADIUS, MIN_START_GOAL_DISTANCE, START_CLEARANCE
 
 #: Actions of the paper: 0 move forward, 1 turn left, 2 turn right.
 ACTIONS = ("MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT")
@@ -332,7 +332,7 @@ class VinEnv(gym.Env):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        from vin_doom.render import render_frame
+        from vin_doom.envs.render import render_frame
 
         view = self._last_obs["rgb"] if self._last_obs and "rgb" in self._last_obs else None
         return render_frame(self, view)

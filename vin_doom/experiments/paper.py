@@ -21,7 +21,7 @@ Runs go through a process pool of ``jobs`` workers (each run starts its own ``nu
 env workers): ``jobs=1, num_envs=2`` keeps the two cores of a laptop busy with one run.
 Outputs land in the experiment folder: one folder per run (``progress.csv``,
 ``checkpoint.pt``, ``eval.json``), ``curves.png`` (reward) and ``success.png`` (success
-rate), ``summary.json`` and ``summary.md`` (`vin_doom.results`).
+rate), ``summary.json`` and ``summary.md`` (`vin_doom.experiments.results`).
 """
 
 from __future__ import annotations
@@ -38,14 +38,14 @@ from typing import Any
 from vin_doom.agents.a2c import A2CConfig, check_resumable, train
 from vin_doom.agents.checkpoint import CHECKPOINT_NAME, load_checkpoint
 from vin_doom.agents.evaluate import evaluate
-from vin_doom.files import write_atomic
-from vin_doom.results import (
+from vin_doom.envs.scene import list_scenes
+from vin_doom.experiments.results import (
     EVAL_NAME,
     plot_panels,
     summarize_panel,
     summary_markdown,
 )
-from vin_doom.scene import list_scenes
+from vin_doom.files import write_atomic
 
 MODELS = ("a2c", "ts", "ats")
 TUTORED = ("ts", "ats")

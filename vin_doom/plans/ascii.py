@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vin_doom.plan import PlanError, PlanMask
+from vin_doom.plans.plan import PlanError, PlanMask
 
 #: Map units per grid cell in the authors' maps.
 GRID_CELL_UNITS = 96

@@ -37,7 +37,7 @@ from PIL import Image, UnidentifiedImageError
 from scipy import ndimage as ndi
 from skimage.morphology import disk, skeletonize
 
-from vin_doom.plan import DEFAULT_UNITS_PER_M, PlanError, PlanMask
+from vin_doom.plans.plan import DEFAULT_UNITS_PER_M, PlanError, PlanMask
 
 #: Largest image we decode (pixels); a 40 MP plan already needs ~1 GB of masks.
 MAX_PIXELS = 40_000_000

@@ -18,7 +18,7 @@ import numpy as np
 from PIL import Image
 
 from vin_doom.files import atomic_path
-from vin_doom.oracle import GeodesicOracle
+from vin_doom.world.oracle import GeodesicOracle
 
 Agent = Callable[[dict[str, np.ndarray], dict[str, Any]], int]
 AGENTS = ("random", "oracle")

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from vin_doom.grid import PLAYER_RADIUS, NavGrid, geodesic_distance
+from vin_doom.world.grid import PLAYER_RADIUS, NavGrid, geodesic_distance
 
 #: Action indices of the scenario's buttons (MOVE_FORWARD, TURN_LEFT, TURN_RIGHT).
 FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2

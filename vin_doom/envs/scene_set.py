@@ -23,8 +23,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from vin_doom.env import VinEnv
-from vin_doom.scene import is_scene_set, load_scene, resolve_scenes
+from vin_doom.envs.env import VinEnv
+from vin_doom.envs.scene import is_scene_set, load_scene, resolve_scenes
 
 
 class SceneSetEnv(gym.Env):
@@ -33,7 +33,7 @@ class SceneSetEnv(gym.Env):
     Parameters
     ----------
     scenes: a scene set pattern (``"4bed-*"``, ``"1bed-01,1bed-02"``, see
-        `vin_doom.scene.resolve_scenes`) or a sequence of scene names.
+        `vin_doom.envs.scene.resolve_scenes`) or a sequence of scene names.
     max_engines: most sub-envs (engines) kept open; None keeps every drawn scene's.
     wads_dir, env_kwargs: given to each `VinEnv` (``task``, ``resolution``, ...).
 
@@ -140,5 +140,5 @@ class SceneSetEnv(gym.Env):
 
 
 def make_scene_env(scene: str, **env_kwargs: Any) -> gym.Env:
-    """`SceneSetEnv` for a scene set pattern (`vin_doom.scene.is_scene_set`), else `VinEnv`."""
+    """`SceneSetEnv` for a scene set pattern (`vin_doom.envs.scene.is_scene_set`), else `VinEnv`."""
     return (SceneSetEnv if is_scene_set(scene) else VinEnv)(scene, **env_kwargs)

@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from vin_doom.grid import PLAYER_RADIUS, NavGrid
-from vin_doom.placement import GOAL_RADIUS, Placement, Start
-from vin_doom.wad import CEILING_HEIGHT, MAP_NAME, WALL_TEXTURE
+from vin_doom.doom.wad import CEILING_HEIGHT, MAP_NAME, WALL_TEXTURE
+from vin_doom.world.grid import PLAYER_RADIUS, NavGrid
+from vin_doom.world.placement import GOAL_RADIUS, Placement, Start
 
 SCENE_FORMAT = "vin-doom-scene/1"
 #: The authors' task: +10 on arrival, -0.0001 per tic, 2100-tic timeout.

@@ -2,7 +2,7 @@
 
 A run folder holds ``progress.csv`` (written by `vin_doom.agents.a2c.train`) and, once
 evaluated, ``eval.json`` (`vin_doom.agents.evaluate.evaluate`). This module only reads them:
-it knows nothing of how the runs were made (`vin_doom.experiments` does).
+it knows nothing of how the runs were made (`vin_doom.experiments.paper` does).
 
 Metrics of one run, all against *game frames* (agent steps x frame skip, all envs):
 

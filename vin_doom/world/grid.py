@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from vin_doom.plan import PlanError, PlanMask
+from vin_doom.plans.plan import PlanError, PlanMask
 
 
 def remove_diagonal_contacts(free: np.ndarray) -> np.ndarray:

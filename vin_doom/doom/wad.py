@@ -20,8 +20,8 @@ import omg
 from omg.mapedit import Linedef, MapEditor, Sector, Sidedef, Thing, Vertex
 
 from vin_doom.files import atomic_path
-from vin_doom.geometry import Loop
-from vin_doom.placement import GOAL_RADIUS, Placement
+from vin_doom.world.geometry import Loop
+from vin_doom.world.placement import GOAL_RADIUS, Placement
 
 MAP_NAME = "MAP01"
 WALL_TEXTURE = "BRICK7"

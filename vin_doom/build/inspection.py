@@ -8,8 +8,9 @@ import numpy as np
 from PIL import Image
 
 from vin_doom.files import atomic_path
-from vin_doom.grid import grid_from_mask
-from vin_doom.plan import DEFAULT_UNITS_PER_M, load_plan
+from vin_doom.plans.load import load_plan
+from vin_doom.plans.plan import DEFAULT_UNITS_PER_M
+from vin_doom.world.grid import grid_from_mask
 
 
 def inspect_plan(

@@ -512,7 +512,12 @@ def _write(view: Any, index: int, value: Any) -> None:
 
 #: Imported once by the fork server (when vin-doom starts it), so that each worker it forks
 #: has them already: a second vector env in one process started in 0.04 s instead of 0.45.
-_FORKSERVER_PRELOAD = ("vin_doom.vector", "vin_doom.scene_set", "vin_doom.wrappers", "vizdoom")
+_FORKSERVER_PRELOAD = (
+    "vin_doom.envs.vector",
+    "vin_doom.envs.scene_set",
+    "vin_doom.envs.wrappers",
+    "vizdoom",
+)
 
 
 def _preload_in_forkserver(ctx: Any) -> None:
@@ -655,11 +660,11 @@ def _make_worker_env(
 ) -> gym.Env:
     """Runs in the worker: make env ``index``; seed its generator with ``seed + index``."""
     if wrappers:
-        from vin_doom.wrappers import make_training_env
+        from vin_doom.envs.wrappers import make_training_env
 
         env = make_training_env(scene, **kwargs)
     else:
-        from vin_doom.scene_set import make_scene_env
+        from vin_doom.envs.scene_set import make_scene_env
 
         env = make_scene_env(scene, **kwargs)
     if seed is not None:

@@ -1,6 +1,6 @@
 """Wall linedefs of a one-sector Doom map, traced from the navigation grid.
 
-The grid (see `vin_doom.grid` for the map frame) says which cells are floor.
+The grid (see `vin_doom.world.grid` for the map frame) says which cells are floor.
 The map has a single sector, so every wall is a one-sided linedef whose front
 side faces the floor; that is all the WAD writer needs. This module turns the
 boolean grid into closed loops of integer vertices with the floor on the right
@@ -83,7 +83,7 @@ def wall_loops(
     valid; a loop for which that fails keeps its rectilinear form.
 
     Raises ValueError for diagonal-only contacts (clean with
-    `vin_doom.grid.remove_diagonal_contacts`) or a map too large for Doom.
+    `vin_doom.world.grid.remove_diagonal_contacts`) or a map too large for Doom.
     """
     free = np.asarray(free)
     if free.ndim != 2 or free.dtype != bool:
@@ -196,7 +196,7 @@ def _check_diagonal_contacts(free: np.ndarray) -> None:
         r, c0 = np.argwhere(pinch)[0]
         raise ValueError(
             f"free cells touch only diagonally in the 2x2 block at row {r}, col {c0}; "
-            "clean the grid with vin_doom.grid.remove_diagonal_contacts first"
+            "clean the grid with vin_doom.world.grid.remove_diagonal_contacts first"
         )
 
 

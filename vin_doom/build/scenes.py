@@ -18,14 +18,15 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from vin_doom.build.preview import compose_preview, first_person_view, top_view
+from vin_doom.doom.scenario import SceneInfo, config_text
+from vin_doom.doom.wad import write_wad
 from vin_doom.files import write_atomic
-from vin_doom.geometry import wall_loops
-from vin_doom.grid import grid_from_mask
-from vin_doom.placement import place
-from vin_doom.plan import DEFAULT_UNITS_PER_M, PLAN_SUFFIXES, PlanError, load_plan
-from vin_doom.preview import compose_preview, first_person_view, top_view
-from vin_doom.scenario import SceneInfo, config_text
-from vin_doom.wad import write_wad
+from vin_doom.plans.load import load_plan
+from vin_doom.plans.plan import DEFAULT_UNITS_PER_M, PLAN_SUFFIXES, PlanError
+from vin_doom.world.geometry import wall_loops
+from vin_doom.world.grid import grid_from_mask
+from vin_doom.world.placement import place
 
 #: The canonical test scene of each bedroom set (the paper tests on one maze per set).
 CANONICAL_SCENES = {"1bed": "1bed-01", "2bed": "2bed-01", "3bed": "3bed-01", "4bed": "4bed-01"}

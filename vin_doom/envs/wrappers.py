@@ -134,12 +134,12 @@ def make_training_env(
 ) -> gym.Env:
     """A `VinEnv` on ``scene`` that observes only RGB, wrapped by `wrap_for_training`.
 
-    A scene set (``"4bed-*"``, ``"1bed-01,1bed-02"``, see `vin_doom.scene.is_scene_set`)
-    makes a `vin_doom.scene_set.SceneSetEnv` instead, a scene drawn per episode, under
+    A scene set (``"4bed-*"``, ``"1bed-01,1bed-02"``, see `vin_doom.envs.scene.is_scene_set`)
+    makes a `vin_doom.envs.scene_set.SceneSetEnv` instead, a scene drawn per episode, under
     the same wrappers. ``env_kwargs`` go to `VinEnv` (``resolution``, ``shaping``,
     ``max_episode_steps`` ...; ``max_engines`` too for a set).
     """
-    from vin_doom.scene_set import make_scene_env  # imports ViZDoom: only when an env is made
+    from vin_doom.envs.scene_set import make_scene_env  # imports ViZDoom: only when an env is made
 
     if "observations" in env_kwargs:
         raise TypeError("make_training_env observes only 'rgb'; use VinEnv for other keys")

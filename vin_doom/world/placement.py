@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vin_doom.grid import PLAYER_RADIUS, NavGrid, geodesic_distance
-from vin_doom.plan import PlanError
+from vin_doom.plans.plan import PlanError
+from vin_doom.world.grid import PLAYER_RADIUS, NavGrid, geodesic_distance
 
 #: The player succeeds when its centre comes within this distance of the goal
 #: (the authors' maps use 64 units).

@@ -8,7 +8,6 @@ This module imports neither vizdoom nor omgifol nor gymnasium.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -46,29 +45,3 @@ class PlanMask:
             raise TypeError("PlanMask.free must be a 2-D bool array")
         if not self.units_per_px > 0:
             raise ValueError("units_per_px must be positive")
-
-
-def load_plan(
-    path: Path,
-    *,
-    units_per_m: float = DEFAULT_UNITS_PER_M,
-    px_per_m: float | None = None,
-) -> PlanMask:
-    """Read an ASCII grid (``.txt``) or a floor-plan image into a `PlanMask`.
-
-    Raises `PlanError` with a one-line reason for anything that is not a usable plan.
-    """
-    path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix in GRID_SUFFIXES:
-        from vin_doom.plan_ascii import load_ascii_plan
-
-        return load_ascii_plan(path)
-    if suffix in IMAGE_SUFFIXES:
-        from vin_doom.plan_image import load_image_plan
-
-        return load_image_plan(path, units_per_m=units_per_m, px_per_m=px_per_m)
-    raise PlanError(
-        f"unsupported plan type {suffix or '(no suffix)'!r}; expected one of "
-        f"{', '.join(PLAN_SUFFIXES)}"
-    )

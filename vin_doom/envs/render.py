@@ -3,7 +3,7 @@
 `TopDownMap` draws a scene seen from above (floor, walls, goal ring) once and
 caches it; each frame only copies that picture and adds the path walked so far
 and the player. `render_frame` is what `VinEnv.render()` returns in
-``render_mode="rgb_array"``. The build previews (`vin_doom.preview`) draw their
+``render_mode="rgb_array"``. The build previews (`vin_doom.build.preview`) draw their
 top view with the same class.
 """
 
@@ -17,9 +17,9 @@ from typing import Any
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from vin_doom.geometry import Loop, wall_loops
-from vin_doom.grid import NavGrid
-from vin_doom.placement import GOAL_RADIUS
+from vin_doom.world.geometry import Loop, wall_loops
+from vin_doom.world.grid import NavGrid
+from vin_doom.world.placement import GOAL_RADIUS
 
 MARGIN = 10
 BACKGROUND = (255, 255, 255)
@@ -44,7 +44,7 @@ Markers = Callable[[ImageDraw.ImageDraw, "TopDownMap"], None]
 class TopDownMap:
     """A scene from above, north (+y) up, scaled to fit a ``side`` x ``side`` square.
 
-    ``loops`` are the scene's wall loops in map units (`vin_doom.geometry.wall_loops`).
+    ``loops`` are the scene's wall loops in map units (`vin_doom.world.geometry.wall_loops`).
     `image` (floor, walls, goal) is drawn on first use and kept; `frame` adds a
     path and the player to a copy of it.
     """

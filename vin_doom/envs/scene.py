@@ -18,10 +18,9 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from vin_doom.build import INDEX_FILE, build_scene, find_plans
-from vin_doom.scenario import SceneInfo, read_scene_info
-
-REPO_ROOT = Path(__file__).resolve().parents[1]
+from vin_doom.build.scenes import INDEX_FILE, build_scene, find_plans
+from vin_doom.data import SHIPPED_WADS
+from vin_doom.doom.scenario import SceneInfo, read_scene_info
 
 
 class SceneNotFoundError(FileNotFoundError):
@@ -45,7 +44,7 @@ def default_wads_dirs() -> list[Path]:
     candidates = []
     if os.environ.get("VIN_DOOM_WADS"):
         candidates.append(Path(os.environ["VIN_DOOM_WADS"]))
-    candidates += [Path.cwd() / "wads", REPO_ROOT / "wads"]
+    candidates += [Path.cwd() / "wads", SHIPPED_WADS]
     return candidates
 
 

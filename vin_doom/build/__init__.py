@@ -1,0 +1,1 @@
+"""The build stage: plans become scenes (vin build-wads), with previews and plan inspection."""

@@ -1,0 +1,3 @@
+"""The paper's experiments (from scratch, transfer) and their results: curves, tables,
+summaries.
+"""
