@@ -138,11 +138,13 @@ def play(
     fps: Annotated[float, typer.Option(help="Frames per second of the animation.", min=1)] = 12,
 ) -> None:
     """Record AGENT's episodes in SCENE (first-person view beside the map) to an animation."""
+    from vin_doom.build.scenes import build_missing
     from vin_doom.envs.env import VinEnv
     from vin_doom.envs.play import check_animation_path, make_agent, record_episodes, save_animation
 
     try:
         check_animation_path(out)
+        build_missing(scene)
         env = VinEnv(scene, render_mode="rgb_array")
     except (ValueError, FileNotFoundError) as error:  # incl. SceneNotFoundError
         _fail(str(error))
@@ -230,6 +232,7 @@ def train(
     from vin_doom.agents.a2c import A2CConfig
     from vin_doom.agents.a2c import train as run_training
     from vin_doom.agents.checkpoint import CheckpointError
+    from vin_doom.build.scenes import build_missing
 
     config = A2CConfig(
         model=model.value,
@@ -249,6 +252,7 @@ def train(
         normalize_advantages=normalize_advantages,
     )
     try:
+        build_missing(config.scene)  # once, before any env worker starts
         result = run_training(config, resume=resume)
     except (CheckpointError, ValueError, FileNotFoundError) as error:
         _fail(str(error))
@@ -372,6 +376,7 @@ def eval_command(
         format_table,
         to_json,
     )
+    from vin_doom.build.scenes import build_missing
     from vin_doom.envs.scene import is_scene_set
     from vin_doom.files import write_atomic
 
@@ -430,6 +435,7 @@ def eval_command(
     if json_out is not None and not json_out.parent.is_dir():
         _fail(f"--json {json_out}: no folder {json_out.parent}")  # before, not after, the work
     try:
+        build_missing(scenes if scenes is not None else scene or "1bed")
         if scenes is not None:
             result = evaluate_scenes(checkpoint, scenes, episodes, seed, greedy=greedy)
         else:

@@ -47,7 +47,9 @@ def test_build_wads_builds_good_plans_and_reports_bad_ones(tmp_path):
     wads = tmp_path / "wads"
     built = sorted(p.name for p in wads.iterdir())
     expected = sorted(
-        f"{s}{x}" for s in ("rooms", "withgoal") for x in (".wad", ".cfg", ".json", ".png")
+        f"{s}{x}"
+        for s in ("rooms", "withgoal")
+        for x in (".wad", ".goalfree.wad", ".cfg", ".json", ".png")
     )
     assert built == sorted([*expected, "index.json"]), "failed plans must leave no file"
     assert json.loads((wads / "index.json").read_text())["scenes"] == ["rooms", "withgoal"]
@@ -140,7 +142,7 @@ def test_image_plans_bad_and_good_in_one_batch(tmp_path):
     assert len(errors) == 4
     built = sorted(p.name for p in (tmp_path / "wads").iterdir())
     assert built == sorted(
-        ["index.json", *(f"marked{s}" for s in (".wad", ".cfg", ".json", ".png"))]
+        ["index.json", *(f"marked{s}" for s in (".wad", ".goalfree.wad", ".cfg", ".json", ".png"))]
     )
     meta = json.loads((tmp_path / "wads" / "marked.json").read_text())
     goal = meta["task"]["goal"]

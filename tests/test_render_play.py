@@ -19,7 +19,8 @@ from vin_doom.doom.scenario import read_scene_info
 from vin_doom.envs import render
 from vin_doom.envs.env import VinEnv
 from vin_doom.envs.play import OracleAgent, RandomAgent, record_episodes, save_animation
-from vin_doom.envs.render import PATH, PLAYER, VIEW_SIZE, render_frame, scene_map
+from vin_doom.envs.render import VIEW_SIZE, render_frame, scene_map
+from vin_doom.world.topdown import PATH, PLAYER
 from vin_doom.world.geometry import wall_loops
 
 WADS = Path(__file__).resolve().parents[1] / "wads"

@@ -10,13 +10,9 @@ import pytest
 from conftest import REPO
 from scene_checks import oracle_episodes_everywhere
 
-from vin_doom.build.scenes import (
-    CANONICAL_SCENES,
-    INDEX_FILE,
-    SCENE_SUFFIXES,
-    build_folder,
-    find_plans,
-)
+from vin_doom.build.scenes import SCENE_SUFFIXES, build_folder, find_plans
+from vin_doom.doom.folders import INDEX_FILE
+from vin_doom.plans.sets import CANONICAL_SCENES
 from vin_doom.doom.scenario import read_scene_info
 
 PLANS, WADS = REPO / "plans", REPO / "wads"

@@ -18,15 +18,16 @@ vectorization_mode="async")``.
 
 import gymnasium as _gym
 
+from vin_doom.plans.sets import DEFAULT_SCENE, SETS
+
 __version__ = "0.1.0"
 
-#: The canonical test scene of each set (``wads/index.json`` aliases).
-CANONICAL_SCENES = ("1bed", "2bed", "3bed", "4bed")
 ENV_ID = "vin_doom/VIN-v0"
 
 
 def _register() -> None:
-    specs = {ENV_ID: "1bed", **{f"vin_doom/VIN-{s}-v0": s for s in CANONICAL_SCENES}}
+    # VIN-<set>-v0 is each set's canonical test scene (the wads folder's alias of the set).
+    specs = {ENV_ID: DEFAULT_SCENE, **{f"vin_doom/VIN-{s}-v0": s for s in SETS}}
     for env_id, scene in specs.items():
         if env_id not in _gym.registry:
             _gym.register(

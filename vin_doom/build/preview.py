@@ -1,7 +1,7 @@
 """A scene's preview picture: the map from above beside the player's first view.
 
 The top-down half is drawn from the scene's own geometry with
-`vin_doom.envs.render.TopDownMap` (walls, goal ring) plus the starts and their
+`vin_doom.world.topdown.TopDownMap` (walls, goal ring) plus the starts and their
 headings and the spawn; the first-person half is rendered by
 ViZDoom from the single-player spawn, which faces the goal.
 """
@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from vin_doom.envs.render import BACKGROUND, MARGIN, TopDownMap
 from vin_doom.world.geometry import Loop
 from vin_doom.world.grid import NavGrid
 from vin_doom.world.placement import Placement
+from vin_doom.world.topdown import BACKGROUND, MARGIN, TopDownMap
 
 TOP_VIEW_SIDE = 400
 START = (40, 90, 200)

@@ -19,19 +19,24 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from vin_doom.build.preview import compose_preview, first_person_view, top_view
-from vin_doom.doom.scenario import SceneInfo, config_text
+from vin_doom.doom.folders import (
+    INDEX_FILE,
+    SceneNotFoundError,
+    find_scene_config,
+    not_found,
+    wads_dirs,
+)
+from vin_doom.doom.scenario import GOAL_FREE_WAD, SceneInfo, config_text
 from vin_doom.doom.wad import write_wad
 from vin_doom.files import write_atomic
 from vin_doom.plans.load import load_plan
 from vin_doom.plans.plan import DEFAULT_UNITS_PER_M, PLAN_SUFFIXES, PlanError
+from vin_doom.plans.sets import CANONICAL_SCENES
 from vin_doom.world.geometry import wall_loops
 from vin_doom.world.grid import grid_from_mask
 from vin_doom.world.placement import place
 
-#: The canonical test scene of each bedroom set (the paper tests on one maze per set).
-CANONICAL_SCENES = {"1bed": "1bed-01", "2bed": "2bed-01", "3bed": "3bed-01", "4bed": "4bed-01"}
-INDEX_FILE = "index.json"
-SCENE_SUFFIXES = (".wad", ".cfg", ".json", ".png")
+SCENE_SUFFIXES = (".wad", GOAL_FREE_WAD, ".cfg", ".json", ".png")
 
 
 @dataclass(frozen=True)
@@ -85,6 +90,7 @@ def build_scene(plan: Path, out_dir: Path, options: BuildOptions = BuildOptions(
         staging = Path(tempfile.mkdtemp(prefix=f".{scene}-", dir=out_dir))
         info, loops, warnings = _design_scene(plan, options)
         write_wad(loops, info.placement, staging / f"{scene}.wad")
+        write_wad(loops, info.placement, staging / f"{scene}{GOAL_FREE_WAD}", with_goal=False)
         (staging / f"{scene}.cfg").write_text(config_text(scene, f"{scene}.wad"))
         (staging / f"{scene}.json").write_text(info.to_json())
         view = first_person_view(staging / f"{scene}.cfg") if options.first_person_preview else None
@@ -111,6 +117,35 @@ def build_scene(plan: Path, out_dir: Path, options: BuildOptions = BuildOptions(
     finally:
         if staging is not None:
             shutil.rmtree(staging, ignore_errors=True)
+
+
+def build_missing(scene: str, wads_dir: Path | None = None) -> list[BuildResult]:
+    """Build each scene that ``scene`` names (a name, or a comma list) and no wads folder
+    has yet, from the plan of that name in the ``plans/`` folder beside a wads folder.
+
+    Globs name built scenes only and are skipped. Returns what was built; raises
+    `SceneNotFoundError` for a scene with no plan, or one whose plan fails to build.
+    """
+    built = []
+    for name in filter(None, (part.strip() for part in scene.split(","))):
+        if any(c in name for c in "*?[") or find_scene_config(name, wads_dir) is not None:
+            continue
+        plan, folder = _plan_for(name, wads_dir)
+        result = build_scene(plan, folder)
+        if not result.ok:
+            raise SceneNotFoundError(f"scene {name!r}: building it failed: {result.error}")
+        built.append(result)
+    return built
+
+
+def _plan_for(name: str, wads_dir: Path | None) -> tuple[Path, Path]:
+    """The plan called ``name`` beside the first wads folder that has one, and that folder."""
+    for folder in wads_dirs(wads_dir):
+        plans = folder.parent / "plans"
+        matches = [p for p in find_plans(plans) if p.stem == name] if plans.is_dir() else []
+        if matches:
+            return matches[0], folder
+    raise not_found(name, wads_dir)
 
 
 def _design_scene(plan: Path, options: BuildOptions):

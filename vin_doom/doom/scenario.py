@@ -21,6 +21,9 @@ from vin_doom.world.grid import PLAYER_RADIUS, NavGrid
 from vin_doom.world.placement import GOAL_RADIUS, Placement, Start
 
 SCENE_FORMAT = "vin-doom-scene/1"
+#: Beside ``<scene>.wad``: the same map without the pillar and its exit ring, for tasks
+#: that place the goal at run time (the ``authors`` task).
+GOAL_FREE_WAD = ".goalfree.wad"
 #: The authors' task: +10 on arrival, -0.0001 per tic, 2100-tic timeout.
 MAP_EXIT_REWARD = 10.0
 LIVING_REWARD = -0.0001

@@ -10,8 +10,6 @@ and observations as a ``Dict``. The `DoomGame` is started lazily on the first
 from __future__ import annotations
 
 import math
-import shutil
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, ClassVar
@@ -23,10 +21,7 @@ from gymnasium import spaces
 from scipy import ndimage
 
 from vin_doom.doom.engine import Engine, EngineCrashedError
-from vin_doom.doom.scenario import config_text
-from vin_doom.doom.wad import write_wad
 from vin_doom.envs.scene import Scene, load_scene
-from vin_doom.world.geometry import wall_loops
 from vin_doom.world.grid import geodesic_distance
 from vin_doom.world.placement import GOAL_RADIUS, MIN_START_GOAL_DISTANCE, START_CLEARANCE
 
@@ -126,6 +121,11 @@ class VinEnv(gym.Env):
         self._start_room = grid.box_clearance() >= START_CLEARANCE
         self._set_goal(self.scene.info.placement.goal)
         if task == "authors":
+            if not self.scene.goal_free_wad.is_file():
+                raise FileNotFoundError(
+                    f"{self.scene.goal_free_wad}: missing (the authors task's goal-free map); "
+                    "rebuild the scene with `vin build-wads`"
+                )
             self._goal_cells = np.argwhere(grid.box_clearance() >= AUTHORS_GOAL_CLEARANCE)
 
         width, height = self.resolution
@@ -144,7 +144,6 @@ class VinEnv(gym.Env):
         }
         self.observation_space = spaces.Dict({k: all_spaces[k] for k in self.observation_keys})
         self._engine: Engine | None = None
-        self._variant_dir: str | None = None
         self._buttons = np.eye(len(ACTIONS), dtype=np.int32).tolist()
         self._last_obs: dict[str, np.ndarray] | None = None
         self._reset_episode_stats()
@@ -167,27 +166,16 @@ class VinEnv(gym.Env):
         game.set_episode_timeout(0)  # the env truncates, in agent steps
         game.set_objects_info_enabled(self.task == "authors")
         game.add_game_args("+sv_cheats 1")  # allows `warp`, the teleport to the start
+        if self.task == "authors":  # the goal is summoned at run time
+            game.set_doom_scenario_path(str(self.scene.goal_free_wad))
 
     def _start_engine(self) -> Engine:
         if self._engine is not None and not self._engine.alive():
             self._engine.close()  # crashed or killed: start a fresh one
             self._engine = None
         if self._engine is None:
-            config = self.scene.config if self.task == "paper" else self._goalless_config()
-            self._engine = Engine(config, configure=self._configure)
+            self._engine = Engine(self.scene.config, configure=self._configure)
         return self._engine
-
-    def _goalless_config(self) -> Path:
-        """The scene without its pillar and exit ring, for goals placed at run time."""
-        if self._variant_dir is None:
-            self._variant_dir = tempfile.mkdtemp(prefix="vin-doom-authors-")
-        folder = Path(self._variant_dir)
-        config = folder / f"{self.scene.name}.cfg"
-        if not config.exists():
-            loops = wall_loops(self._grid.free, self._grid.cell)
-            write_wad(loops, self.scene.info.placement, config.with_suffix(".wad"), with_goal=False)
-            config.write_text(config_text(self.scene.name, f"{self.scene.name}.wad"))
-        return config
 
     def _set_goal(self, goal: tuple[float, float]) -> None:
         """Goal position, its distance field, and the start cells far enough from it."""
@@ -341,9 +329,6 @@ class VinEnv(gym.Env):
         if self._engine is not None:
             self._engine.close()
             self._engine = None
-        if self._variant_dir is not None:
-            shutil.rmtree(self._variant_dir, ignore_errors=True)
-            self._variant_dir = None
 
     # -- internals --------------------------------------------------------------
 

@@ -1,9 +1,9 @@
-"""Finding a built scene by name: ``wads/<name>.cfg`` + ``.wad`` + ``.json``.
+"""Finding a built scene by name: ``<wads>/<name>.cfg`` + ``.wad`` + ``.json``.
 
-Names are resolved in a wads folder (argument, ``$VIN_DOOM_WADS``, ``./wads``,
-then the repository's own ``wads/``), through the aliases of its
-``index.json`` (``1bed`` -> ``1bed-01``). A name that is not built but has a
-plan in the matching ``plans/`` folder is built on the spot.
+Names are looked up in the wads folders of `vin_doom.doom.folders` (the folder given,
+``$VIN_DOOM_WADS``, ``./wads``, then the scenes shipped with vin-doom), through the
+aliases of each folder's ``index.json`` (``1bed`` -> ``1bed-01``). Lookup never builds:
+a missing scene is an error that names ``vin build-wads``.
 
 A *scene set* (``4bed-*``, ``4bed-0[1-5]``, ``1bed-01,1bed-02``) names several
 scenes at once, for training over many plans and evaluating on held-out ones:
@@ -13,18 +13,28 @@ scenes at once, for training over many plans and evaluating on held-out ones:
 from __future__ import annotations
 
 import fnmatch
-import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from vin_doom.build.scenes import INDEX_FILE, build_scene, find_plans
-from vin_doom.data import SHIPPED_WADS
-from vin_doom.doom.scenario import SceneInfo, read_scene_info
+from vin_doom.doom.folders import (
+    INDEX_FILE,
+    SceneNotFoundError,
+    find_scene_config,
+    index_file,
+    list_scenes,
+    not_found,
+)
+from vin_doom.doom.scenario import GOAL_FREE_WAD, SceneInfo, read_scene_info
 
-
-class SceneNotFoundError(FileNotFoundError):
-    """No built scene of that name, and no plan to build it from."""
+__all__ = [
+    "SET_CHARACTERS",
+    "Scene",
+    "SceneNotFoundError",
+    "is_scene_set",
+    "list_scenes",
+    "load_scene",
+    "resolve_scenes",
+]
 
 
 @dataclass(frozen=True)
@@ -39,31 +49,10 @@ class Scene:
     def wad(self) -> Path:
         return self.config.with_suffix(".wad")
 
-
-def default_wads_dirs() -> list[Path]:
-    candidates = []
-    if os.environ.get("VIN_DOOM_WADS"):
-        candidates.append(Path(os.environ["VIN_DOOM_WADS"]))
-    candidates += [Path.cwd() / "wads", SHIPPED_WADS]
-    return candidates
-
-
-def _index_file(wads_dir: Path | None = None) -> Path | None:
-    """The index of the first wads folder that has one."""
-    for folder in [wads_dir] if wads_dir else default_wads_dirs():
-        index = Path(folder) / INDEX_FILE
-        if index.is_file():
-            return index
-    return None
-
-
-def list_scenes(wads_dir: Path | None = None) -> dict[str, str]:
-    """Every scene and alias in the first wads folder that has an index: name -> scene."""
-    index = _index_file(wads_dir)
-    if index is None:
-        return {}
-    data = json.loads(index.read_text())
-    return {**{s: s for s in data["scenes"]}, **data.get("aliases", {})}
+    @property
+    def goal_free_wad(self) -> Path:
+        """The same map without the pillar and its exit ring, for goals placed at run time."""
+        return self.config.with_name(f"{self.name}{GOAL_FREE_WAD}")
 
 
 #: Characters that make a scene argument a set: a list separator or an fnmatch glob.
@@ -80,8 +69,8 @@ def resolve_scenes(pattern: str, wads_dir: Path | None = None) -> list[str]:
 
     Globs match the scene names of the index (``4bed-*``, never the aliases, so a set
     holds each plan once); a plain name, alias or path stays as it is (`load_scene`
-    resolves it later, and may build it). Sorted and de-duplicated, so the same set is
-    the same list whatever order it was written in. A glob that matches nothing raises
+    resolves it later). Sorted and de-duplicated, so the same set is the same list
+    whatever order it was written in. A glob that matches nothing raises
     `SceneNotFoundError` (a typo would otherwise silently shrink the set).
     """
     parts = [part.strip() for part in str(pattern).split(",")]
@@ -96,10 +85,10 @@ def resolve_scenes(pattern: str, wads_dir: Path | None = None) -> list[str]:
             continue
         matches = [name for name in scenes if fnmatch.fnmatchcase(name, part)]
         if not matches:
-            index_file = _index_file(wads_dir)
+            index_path = index_file(wads_dir)
             where = (
-                f"{index_file} ({len(scenes)} scenes: {scenes[0]} ... {scenes[-1]})"
-                if index_file and scenes
+                f"{index_path} ({len(scenes)} scenes: {scenes[0]} ... {scenes[-1]})"
+                if index_path and scenes
                 else f"{wads_dir or 'the wads folders'} (no {INDEX_FILE} with scenes)"
             )
             raise SceneNotFoundError(f"scene pattern {part!r} matches no scene in {where}")
@@ -108,32 +97,12 @@ def resolve_scenes(pattern: str, wads_dir: Path | None = None) -> list[str]:
 
 
 def load_scene(name: str | Path, *, wads_dir: Path | None = None) -> Scene:
-    """The scene called ``name`` (or at that ``.cfg``/``.json`` path), building it if needed."""
-    path = Path(name)
-    if path.suffix in (".cfg", ".json", ".wad") and path.exists():
-        return _scene_at(path.with_suffix(".cfg"))
-    folders = [Path(wads_dir)] if wads_dir else default_wads_dirs()
-    for folder in folders:
-        scene = list_scenes(folder).get(str(name), str(name))
-        if (folder / f"{scene}.json").is_file() and (folder / f"{scene}.cfg").is_file():
-            return _scene_at(folder / f"{scene}.cfg")
-    for folder in folders:
-        plans = folder.parent / "plans"
-        matches = [p for p in find_plans(plans) if p.stem == str(name)] if plans.is_dir() else []
-        if matches:
-            result = build_scene(matches[0], folder)
-            if not result.ok:
-                raise SceneNotFoundError(f"scene {name!r}: building it failed: {result.error}")
-            return _scene_at(folder / f"{name}.cfg")
-    known = sorted(list_scenes(wads_dir))
-    hint = f" (known: {', '.join(known[:8])}{' ...' if len(known) > 8 else ''})" if known else ""
-    raise SceneNotFoundError(
-        f"scene {str(name)!r} not found in {', '.join(str(f) for f in folders)}{hint}; "
-        "build scenes with `vin build-wads plans/ --out wads/`"
-    )
+    """The built scene called ``name`` (or at that ``.cfg``/``.json`` path).
 
-
-def _scene_at(config: Path) -> Scene:
+    Raises `SceneNotFoundError`, naming the folders searched and `vin build-wads`.
+    """
+    config = find_scene_config(name, wads_dir)
+    if config is None:
+        raise not_found(name, wads_dir)
     info = read_scene_info(config.with_suffix(".json"))
-    # An alias config (1bed.cfg) carries the alias name but the scene's metadata.
     return Scene(name=config.stem, config=config.resolve(), info=info)
