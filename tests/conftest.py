@@ -18,6 +18,24 @@ settings.register_profile("ci", derandomize=True)
 if os.environ.get("CI"):
     settings.load_profile("ci")
 
+
+class _NoViZDoom:
+    """Under ``-m "not engine"`` no test may start ViZDoom: importing it fails loudly."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name == "vizdoom" or name.startswith("vizdoom."):
+            raise ImportError(
+                "vizdoom is blocked under -m 'not engine': a test that starts ViZDoom "
+                "must be marked @pytest.mark.engine, and modules must import it lazily"
+            )
+        return None
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    if config.getoption("markexpr", "").replace(" ", "") == "notengine":
+        sys.meta_path.insert(0, _NoViZDoom())
+
+
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("VIN_SHARED", REPO.parent / "shared"))
 REFERENCE = SHARED / "vin-reference"
