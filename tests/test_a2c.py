@@ -13,13 +13,14 @@ from gymnasium import spaces
 from gymnasium.vector import SyncVectorEnv
 from gymnasium.wrappers import RecordEpisodeStatistics
 
-from vin_doom.agents.a2c import A2CConfig, _normalized, n_step_returns, train
+from vin_doom.agents.a2c import _normalized, n_step_returns, train
 from vin_doom.agents.checkpoint import (
     CHECKPOINT_NAME,
     CheckpointError,
     load_checkpoint,
     model_from_checkpoint,
 )
+from vin_doom.agents.config import A2CConfig
 from vin_doom.agents.evaluate import evaluate, wilson_interval
 
 LENGTH = 6  # corridor cells; the goal is the last one

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import copy
 import functools
+import warnings
 
 import pytest
 import torch
 from torch.distributions import Categorical
 
 from vin_doom.agents import (
+    MODEL_CLASSES,
     MODELS,
     A2CNet,
     ATSNet,
@@ -40,7 +42,7 @@ def _prototype(name: str, **kwargs) -> torch.nn.Module:
 
 def fresh(name: str, **kwargs) -> torch.nn.Module:
     """A new model, deep-copied from a cached one: orthogonal init of the 3200x512 hidden
-    layer costs ~0.3 s on a busy 2-core CPU, so each configuration is initialised once."""
+    layer is slow, so each configuration is initialised once."""
     return copy.deepcopy(_prototype(name, **kwargs))
 
 
@@ -57,7 +59,8 @@ def same(a: list[torch.Tensor], b: list[torch.Tensor]) -> bool:
 
 
 def test_registry_and_factory():
-    assert {"a2c": A2CNet, "ts": TutorStudentNet, "ats": ATSNet} == MODELS
+    assert {"a2c": A2CNet, "ts": TutorStudentNet, "ats": ATSNet} == MODEL_CLASSES
+    assert tuple(MODEL_CLASSES) == MODELS
     small = (52, 52)  # the smallest square frames the default kernels accept: a 64x1x1 map
     assert type(make_model("TS", frame_size=small)) is TutorStudentNet
     assert not make_model("ts", frame_size=small).uses_attention
@@ -162,6 +165,14 @@ def test_resolve_precision():
     assert resolve_precision("auto") == ("bf16" if native_bf16() else "fp32")
     with pytest.raises(ValueError, match="choose auto, fp32 or bf16"):
         resolve_precision("half")
+
+
+def test_traced_hides_only_the_deprecation_of_jit_trace():
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        traced(fresh("a2c"), frames(2))
+        warnings.warn("another deprecation", DeprecationWarning, stacklevel=1)
+    assert [str(w.message) for w in caught] == ["another deprecation"]
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vin_doom.agents.a2c import CSV_FIELDS
+from vin_doom.agents.progress import CSV_FIELDS
 from vin_doom.experiments.results import (
     frames_to_threshold,
     plot_panels,

@@ -14,7 +14,8 @@ sb3 = pytest.importorskip(
 
 pytestmark = pytest.mark.engine
 
-#: About 20 s on an idle 2-core CPU (no wall-clock assertion: CI machines are shared).
+#: Enough steps for several 200-step episodes to end (no wall-clock assertion: CI machines
+#: are shared).
 TIMESTEPS = 2_000
 
 

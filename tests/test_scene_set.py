@@ -10,7 +10,7 @@ import warnings
 import pytest
 from conftest import REPO, gone
 
-from vin_doom.agents.a2c import A2CConfig
+from vin_doom.agents.config import A2CConfig
 from vin_doom.agents.evaluate import format_scene_table, to_json
 from vin_doom.envs.scene import SceneNotFoundError, is_scene_set, load_scene, resolve_scenes
 from vin_doom.envs.scene_set import SceneSetEnv

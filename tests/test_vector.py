@@ -290,7 +290,7 @@ def test_garbage_collection_ends_the_workers():
 def test_same_as_sync_vector_env_with_two_workers_of_two_envs(in_tmp_cwd):
     """Trajectories as `SyncVectorEnv`'s (same seeds and actions) through two episode
     ends; infos at the ends as `a2c` reads them; close() ends workers and engines."""
-    from vin_doom.agents.a2c import _finished_episodes
+    from vin_doom.agents.progress import finished_episodes
 
     actions = np.random.default_rng(1).integers(0, 3, (STEPS, 4))
     sync = make_vector_env("1bed", 4, seed=3, asynchronous=False, max_episode_steps=EPISODE)
@@ -329,8 +329,8 @@ def test_same_as_sync_vector_env_with_two_workers_of_two_envs(in_tmp_cwd):
                 np.testing.assert_array_equal(
                     infos["episode"]["r"][done], expected[4]["episode"]["r"][done]
                 )
-            finished = list(_finished_episodes(infos, done))
-            assert finished == list(_finished_episodes(expected[4], done))
+            finished = list(finished_episodes(infos, done))
+            assert finished == list(finished_episodes(expected[4], done))
             assert len(finished) == done.sum()
             episodes += len(finished)
             assert (rewards[autoreset] == 0).all() and not done[autoreset].any()

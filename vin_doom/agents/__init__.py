@@ -1,21 +1,19 @@
 """Agents of "Fast Transfer Navigation for Autonomous Robots": A2C, tutor-student (TS) and
-attention-based tutor-student (ATS) actor-critic networks (torch only)."""
+attention-based tutor-student (ATS) actor-critic networks, and their A2C trainer.
 
-from vin_doom.agents.models import (
-    MODELS,
-    A2CNet,
-    ActorCritic,
-    ATSNet,
-    FeatureExtractor,
-    SelfAttention2d,
-    TutorModule,
-    TutorStudentNet,
-    count_parameters,
-    make_model,
-)
+The networks load on first use (PEP 562), so that importing `vin_doom.agents.config` (the
+command line's option source) does not import torch.
+"""
 
-__all__ = [
-    "MODELS",
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from vin_doom.agents.config import MODELS, PRECISIONS, A2CConfig
+
+_FROM_MODELS = (
+    "MODEL_CLASSES",
     "A2CNet",
     "ATSNet",
     "ActorCritic",
@@ -25,4 +23,12 @@ __all__ = [
     "TutorStudentNet",
     "count_parameters",
     "make_model",
-]
+)
+
+__all__ = ["MODELS", "PRECISIONS", "A2CConfig", *_FROM_MODELS]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _FROM_MODELS:
+        return getattr(importlib.import_module("vin_doom.agents.models"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

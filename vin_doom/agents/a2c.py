@@ -2,8 +2,9 @@
 
 "Fast Transfer Navigation for Autonomous Robots", Section 3.1 (A2C, Eq. 1-2) and 5.1 (Adam).
 `train` is one loop, readable top to bottom: preallocated ``(num_steps, num_envs)`` rollout
-tensors, the rollout, n-step returns in a reversed loop (`n_step_returns`), the loss, the Adam
-step, logging and checkpoints. The model is a parameter: A2C, TS and ATS share the loop.
+tensors, the rollout, n-step returns in a reversed loop (`n_step_returns`), the update (`learn`,
+run by a `vin_doom.agents.learner.Learner`), logging (`vin_doom.agents.progress`) and
+checkpoints. The model is a parameter: A2C, TS and ATS share the loop.
 
 Counting. An *agent step* is one action of one env; a *game frame* is one engine tic, and an
 action lasts ``frame_skip`` tics, so ``game_frames = agent_steps * frame_skip`` and one update
@@ -28,18 +29,11 @@ asked for later) resumes with a fresh segment at its update: correct training, n
 from __future__ import annotations
 
 import contextlib
-import copy
-import csv
-import dataclasses
+import functools
 import logging
-import math
-import re
-import signal
-import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterator
-from concurrent.futures import Future, ThreadPoolExecutor
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -59,161 +53,24 @@ from vin_doom.agents.checkpoint import (
     set_rng_state,
     tutor_state,
 )
-from vin_doom.agents.models import (
-    ActorCritic,
-    TutorStudentNet,
-    resolve_precision,
-    sample_action,
-    traced,
+from vin_doom.agents.config import A2CConfig
+from vin_doom.agents.learner import Losses, make_learner
+from vin_doom.agents.models import ActorCritic, TutorStudentNet, sample_action, traced
+from vin_doom.agents.progress import (
+    PROGRESS_NAME,
+    RECENT_EPISODES,
+    ProgressLog,
+    episode_stats,
+    finished_episodes,
+    log_to_console,
 )
 
 log = logging.getLogger(__name__)
 
-PROGRESS_NAME = "progress.csv"
-#: Episodes in the window behind the logged return, success rate and SPL.
-RECENT_EPISODES = 100
-CSV_FIELDS = (
-    "update",
-    "agent_steps",
-    "game_frames",
-    "wall_time",
-    "sps",
-    "fps",
-    "episodes",
-    "episodic_return",
-    "episodic_length",
-    "success_rate",
-    "spl",
-    "loss",
-    "policy_loss",
-    "value_loss",
-    "entropy",
-    "grad_norm",
-)
 #: Config fields that may differ between a checkpoint and the run that resumes it.
 RESUMABLE_CHANGES = ("frames", "out", "log_every", "torch_threads")
 #: What a checkpoint written before a field existed was trained with.
 VALUES_BEFORE_THE_FIELD = {"overlap": False, "precision": "fp32", "normalize_advantages": False}
-
-
-def _help(default: Any, text: str) -> Any:
-    return field(default=default, metadata={"help": text})
-
-
-@dataclass
-class A2CConfig:
-    """Hyperparameters of one training run; each field's ``metadata["help"]`` says what it is."""
-
-    model: str = _help("ats", "Agent: a2c, ts (tutor-student) or ats (attention tutor-student).")
-    scene: str = _help("1bed", "Scene to train in: a canonical scene (1bed) or a plan (4bed-07).")
-    frames: int = _help(
-        1_000_000, "Budget in game frames (= agent steps x frame skip, summed over envs)."
-    )
-    num_envs: int = _help(2, "Parallel envs (spread over one worker process per core).")
-    num_steps: int = _help(
-        20,
-        "n of the n-step rollout per env and update (the A2C paper's 5 updates 4x as often, "
-        "which costs frames/s on a CPU; 20 is what reached 80% in 1bed here).",
-    )
-    gamma: float = _help(0.99, "Discount factor.")
-    normalize_advantages: bool = _help(
-        False,
-        "Standardise the advantages of each update (mean 0, std 1 over its valid steps), "
-        "as PPO implementations do.",
-    )
-    lr: float = _help(7e-4, "Adam learning rate.")
-    adam_eps: float = _help(1e-5, "Adam epsilon.")
-    ent_coef: float = _help(0.01, "Entropy bonus weight.")
-    vf_coef: float = _help(0.5, "Value loss weight.")
-    max_grad_norm: float = _help(0.5, "Gradient norm clip.")
-    frame_skip: int = _help(4, "Game frames (tics) per agent step.")
-    shaping: float = _help(
-        1.0,
-        "Weight of the env's potential-based geodesic shaping (0: the paper's sparse reward).",
-    )
-    frame_size: int = _help(84, "Height and width of the grayscale frames.")
-    stack: int = _help(4, "Frames stacked into one observation.")
-    seed: int = _help(0, "Seed of the model init, the env resets and the action sampling.")
-    torch_threads: int = _help(
-        1,
-        "torch's intra-op threads. 1: the env workers own the other cores, and torch's spinning "
-        "threads on a busy core made one forward pass 50x slower here.",
-    )
-    tutor: str | None = _help(None, "TS/ATS checkpoint whose tutor to load (ts/ats only).")
-    freeze_tutor: bool = _help(False, "Keep the tutor's weights fixed (ts/ats only).")
-    out: str | None = _help(None, "Run folder; default runs/<model>-<scene>-s<seed>.")
-    checkpoint_every: int = _help(
-        100, "Updates per segment: a checkpoint and an env reset at each segment boundary."
-    )
-    log_every: int = _help(10, "Updates between rows of progress.csv.")
-    precision: str = _help(
-        "auto",
-        "Arithmetic of the convolutions: bf16 (bfloat16 autocast; the heads, weights and Adam "
-        "stay float32), fp32, or auto: bf16 where the CPU has native bfloat16 (AMX/AVX512-BF16).",
-    )
-    overlap: bool = _help(
-        True,
-        "Train on each rollout in a background thread while the envs collect the next one "
-        "(the policy that acts lags one update behind, as in A3C); False: strictly synchronous.",
-    )
-
-    @classmethod
-    def help(cls, name: str) -> str:
-        """The help text of field ``name`` (for the command line)."""
-        return next(f.metadata["help"] for f in dataclasses.fields(cls) if f.name == name)
-
-    @property
-    def run_dir(self) -> Path:
-        if self.out:
-            return Path(self.out)
-        # A scene set's pattern makes a poor folder name: 4bed-* -> 4bed-all, a,b -> a+b.
-        scene = re.sub(r"[^\w.+-]+", "_", self.scene.replace("*", "all").replace(",", "+"))
-        return Path("runs") / f"{self.model}-{scene}-s{self.seed}"
-
-    @property
-    def steps_per_update(self) -> int:
-        """Agent steps per update."""
-        return self.num_steps * self.num_envs
-
-    @property
-    def frames_per_update(self) -> int:
-        return self.steps_per_update * self.frame_skip
-
-    @property
-    def num_updates(self) -> int:
-        """Updates to reach ``frames`` (rounded up)."""
-        return math.ceil(self.frames / self.frames_per_update)
-
-    def check(self) -> None:
-        """Raise ValueError for settings that cannot train."""
-        if self.model not in ("a2c", "ts", "ats"):
-            raise ValueError(f"unknown model {self.model!r}; choose a2c, ts or ats")
-        for name in (
-            "frames",
-            "num_envs",
-            "num_steps",
-            "frame_skip",
-            "frame_size",
-            "stack",
-            "torch_threads",
-        ):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1")
-        if self.checkpoint_every < 1 or self.log_every < 1:
-            raise ValueError("checkpoint_every and log_every must be >= 1")
-        resolve_precision(self.precision)  # ValueError when unknown
-        if (self.tutor or self.freeze_tutor) and self.model == "a2c":
-            raise ValueError("--tutor and --freeze-tutor need a ts or ats model (a2c has no tutor)")
-        from vin_doom.envs.scene import SceneNotFoundError, is_scene_set, resolve_scenes
-
-        if is_scene_set(self.scene):  # fail now, not in the env workers
-            try:
-                resolve_scenes(self.scene)
-            except (SceneNotFoundError, ValueError) as error:
-                raise ValueError(f"scene set {self.scene!r}: {error}") from None
-
-    def as_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
 
 
 @dataclass
@@ -293,206 +150,210 @@ def train(
 
     ``resume`` continues the run folder's checkpoint (its config must match ``config`` except
     for `RESUMABLE_CHANGES`). ``make_envs(config)`` builds the vector env (default
-    `make_training_envs`). Ctrl-C saves a checkpoint, closes the envs and re-raises.
+    `make_training_envs`). ``progress`` shows a bar and the log messages on stderr. Ctrl-C
+    saves a checkpoint, closes the envs and re-raises.
     """
     config.check()
     torch.set_num_threads(config.torch_threads)
-    run_dir = config.run_dir
-    checkpoint_path = run_dir / CHECKPOINT_NAME
-    progress_path = run_dir / PROGRESS_NAME
-    say = _Sayer(progress)
-
-    # -- model, optimizer, or the checkpoint's ---------------------------------------------
-    torch.manual_seed(config.seed)
-    model = build_model(config.as_dict())
-    start_update, wall_before, episodes = 0, 0.0, 0
-    recent: deque[list[float]] = deque(maxlen=RECENT_EPISODES)  # return, length, success, spl
-    if resume:
-        data = load_checkpoint(checkpoint_path)
-        check_resumable(data["config"], config, checkpoint_path)
-        load_model_state(model, data["model_state"], str(checkpoint_path))
-    else:
-        if checkpoint_path.exists():
-            raise ValueError(
-                f"{checkpoint_path} exists; pass --resume to continue it or choose another --out"
-            )
-        if config.tutor:
-            tutor = load_checkpoint(Path(config.tutor))
-            try:
-                model.load_tutor(tutor_state(tutor))  # type: ignore[operator]
-            except ValueError as error:
-                raise CheckpointError(f"{config.tutor}: {error}") from error
-    if config.freeze_tutor:
-        assert isinstance(model, TutorStudentNet)
-        model.freeze_tutor()
-    params = [p for p in model.parameters() if p.requires_grad]  # a frozen tutor's are not
-    # fused: one kernel per step instead of a loop of elementwise ops per tensor; the
-    # unfused CPU Adam was 40% of an A2C update here (sqrt and div over 1.6M weights).
-    optimizer = torch.optim.Adam(
-        params,
-        lr=config.lr,
-        eps=config.adam_eps,
-        fused=True,
-    )
-    if resume:
-        optimizer.load_state_dict(data["optimizer_state"])
-        set_rng_state(data["rng"])
-        start_update, wall_before = int(data["update"]), float(data.get("wall_time", 0.0))
-        recent.extend(data.get("recent_episodes", []))
-        episodes = int(data.get("episodes", 0))
-        if start_update % config.checkpoint_every:
-            say(f"resuming mid-segment at update {start_update}: correct, not bit-exact")
-    if start_update >= config.num_updates:
-        say(f"{checkpoint_path} already has {start_update} of {config.num_updates} updates")
-
+    if progress:
+        log_to_console()
+    run = TrainingRun.start(config, resume)
     envs = (make_envs or make_training_envs)(config)  # first: a bad scene leaves no run folder
-    writer = None
-    obs_shape = (config.stack, config.frame_size, config.frame_size)
-    n = config.num_envs
-    # The rollout's policy: the learner itself, or (overlap) a copy that lags one update
-    # behind while the learner trains on the previous rollout in a background thread.
-    actor = _behaviour_copy(model) if config.overlap else model
-    policy = traced(actor, torch.zeros((n, *obs_shape), dtype=torch.uint8))
-    learner = ThreadPoolExecutor(1, thread_name_prefix="vin-learner") if config.overlap else None
-    pending: Future[dict[str, float]] | None = None
-    update = submitted = start_update
-    started = time.perf_counter()
-
-    def elapsed() -> float:
-        return wall_before + time.perf_counter() - started
-
-    def checkpoint() -> Path:
-        return save_checkpoint(
-            checkpoint_path,
-            model=model,
-            optimizer=optimizer,
-            config=config.as_dict(),
-            update=update,
-            agent_steps=update * config.steps_per_update,
-            game_frames=update * config.frames_per_update,
-            wall_time=elapsed(),
-            episodes=episodes,
-            recent_episodes=list(recent),
-        )
-
-    row: dict[str, float] = {}
-
-    def finished_update(losses: dict[str, float]) -> None:
-        """Count, log and (at a segment end) checkpoint an update whose Adam step is done."""
-        nonlocal update, row
-        update += 1
-        seconds = max(time.perf_counter() - started, 1e-9)
-        done_steps = (update - start_update) * config.steps_per_update
-        row = {
-            "update": update,
-            "agent_steps": update * config.steps_per_update,
-            "game_frames": update * config.frames_per_update,
-            "wall_time": round(elapsed(), 3),
-            "sps": round(done_steps / seconds, 2),
-            "fps": round(done_steps * config.frame_skip / seconds, 2),
-            "episodes": episodes,
-            **_episode_stats(recent),
-            **losses,
-        }
-        if update % config.log_every == 0 or update == config.num_updates:
-            _append_row(progress_path, row)
-            _log_tensorboard(writer, row)
-        bar(row)
-        if update % config.checkpoint_every == 0:
-            checkpoint()
-
-    def wait_for_learner() -> None:
-        nonlocal pending
-        if pending is not None:
-            losses, pending = pending.result(), None
-            finished_update(losses)
-        if actor is not model:
-            _copy_weights(model, actor)
-
+    n, obs_shape = config.num_envs, (config.stack, config.frame_size, config.frame_size)
+    update = functools.partial(learn, run.model, run.optimizer, run.params, config=config)
+    learner = make_learner(run.model, update, config.overlap)
+    policy = traced(learner.actor, torch.zeros((n, *obs_shape), dtype=torch.uint8))
+    run.started = time.perf_counter()
     try:
         _check_envs(envs, n, obs_shape)
-        run_dir.mkdir(parents=True, exist_ok=True)
-        _prepare_progress_csv(progress_path, keep_until=start_update if resume else None)
-        writer = _tensorboard(run_dir, config)
+        run.open_log(resume=resume, bar=progress)
         # Two rollout buffers: with overlap the learner reads one while the envs fill the other.
         rollouts = [Rollout.empty(config.num_steps, n, obs_shape) for _ in range(2)]
         next_obs = torch.zeros((n, *obs_shape), dtype=torch.uint8)
         next_autoreset = torch.zeros(n, dtype=torch.bool)
+        for iteration in range(run.start_update, config.num_updates):
+            if iteration == run.start_update or iteration % config.checkpoint_every == 0:
+                # Segment start: the learner catches up (and checkpoints), then every env
+                # starts a new episode from derived seeds.
+                run.record(learner.wait())
+                reset_obs, _ = envs.reset(seed=segment_seeds(config.seed, iteration, n))
+                next_obs = torch.as_tensor(reset_obs)
+                next_autoreset = torch.zeros(n, dtype=torch.bool)
 
-        with _progress_bar(progress, config, start_update) as bar:
-            while submitted < config.num_updates:
-                if submitted == start_update or submitted % config.checkpoint_every == 0:
-                    # Segment start: the learner catches up (and checkpoints), then every
-                    # env starts a new episode from derived seeds.
-                    wait_for_learner()
-                    reset_obs, _ = envs.reset(seed=segment_seeds(config.seed, submitted, n))
-                    next_obs = torch.as_tensor(reset_obs)
-                    next_autoreset = torch.zeros(n, dtype=torch.bool)
-
-                rollout = rollouts[submitted % 2]
-                for step in range(config.num_steps):  # -- rollout, no gradients ---------
-                    rollout.obs[step] = next_obs
-                    valid = ~next_autoreset  # False: the env autoresets, action ignored
-                    rollout.valid[step] = valid
-                    with torch.no_grad():
-                        action, log_prob, value = sample_action(*policy(next_obs))
-                    rollout.actions[step] = action
-                    rollout.log_probs[step] = log_prob
-                    rollout.values[step] = value
-                    raw_obs, reward, term, trunc, infos = envs.step(action.numpy())
-                    next_obs = torch.as_tensor(raw_obs)
-                    rollout.rewards[step] = torch.as_tensor(reward, dtype=torch.float32) * valid
-                    rollout.terminated[step] = torch.as_tensor(term) & valid
-                    rollout.truncated[step] = torch.as_tensor(trunc) & valid
-                    next_autoreset = rollout.terminated[step] | rollout.truncated[step]
-                    finished = list(_finished_episodes(infos, next_autoreset.numpy()))
-                    recent.extend(finished)
-                    episodes += len(finished)
-                with torch.no_grad():  # -- n-step returns (A2C: no GAE) ----------------
-                    next_value = policy(next_obs)[1].flatten()
-                rollout.returns = n_step_returns(
-                    rollout.rewards,
-                    rollout.values,
-                    rollout.terminated,
-                    rollout.truncated,
-                    rollout.valid,
-                    next_value,
-                    config.gamma,
-                )
-                submitted += 1
-                if learner is None:
-                    with _sigint_deferred():  # never checkpoint half an optimizer step
-                        losses = learn(model, optimizer, params, rollout, config)
-                    finished_update(losses)
-                else:
-                    wait_for_learner()  # the previous update; the actor takes its weights
-                    pending = learner.submit(learn, model, optimizer, params, rollout, config)
-            wait_for_learner()
-        path = checkpoint()
+            rollout = rollouts[iteration % 2]
+            for step in range(config.num_steps):  # -- rollout, no gradients ---------------
+                rollout.obs[step] = next_obs
+                valid = ~next_autoreset  # False: the env autoresets, action ignored
+                rollout.valid[step] = valid
+                with torch.no_grad():
+                    action, log_prob, value = sample_action(*policy(next_obs))
+                rollout.actions[step] = action
+                rollout.log_probs[step] = log_prob
+                rollout.values[step] = value
+                raw_obs, reward, term, trunc, infos = envs.step(action.numpy())
+                next_obs = torch.as_tensor(raw_obs)
+                rollout.rewards[step] = torch.as_tensor(reward, dtype=torch.float32) * valid
+                rollout.terminated[step] = torch.as_tensor(term) & valid
+                rollout.truncated[step] = torch.as_tensor(trunc) & valid
+                next_autoreset = rollout.terminated[step] | rollout.truncated[step]
+                run.add_episodes(finished_episodes(infos, next_autoreset.numpy()))
+            with torch.no_grad():  # -- n-step returns (A2C: no GAE) ----------------------
+                next_value = policy(next_obs)[1].flatten()
+            rollout.compute_returns(next_value, config.gamma)
+            # -- the update: its losses come back now, or (overlap) with the next submit ---
+            run.record(learner.submit(rollout))
+        run.record(learner.wait())
+        path = run.save()
     except KeyboardInterrupt:
         with contextlib.suppress(Exception):
-            wait_for_learner()  # the Adam step in flight completes before the checkpoint
-        path = checkpoint()
-        say(f"interrupted at update {update}: saved {path}; continue with --resume")
+            run.record(learner.wait())  # the Adam step in flight completes before the checkpoint
+        path = run.save()
+        log.info("interrupted at update %d: saved %s; continue with --resume", run.update, path)
         raise
     finally:
-        if learner is not None:
-            learner.shutdown(wait=True)
+        learner.close()
         with contextlib.suppress(Exception):  # workers may already have died of the Ctrl-C
             envs.close()
-        if writer is not None:
-            writer.close()
-    return TrainResult(
-        model=model,
-        update=update,
-        agent_steps=update * config.steps_per_update,
-        game_frames=update * config.frames_per_update,
-        wall_time=elapsed(),
-        episodes=episodes,
-        checkpoint=path,
-        progress=progress_path,
-        last_row=row,
-    )
+        run.close_log()
+    return run.result(path)
+
+
+class TrainingRun:
+    """The model, the optimizer and the counts of one run: what a checkpoint holds.
+
+    `record` counts a finished update, logs its row and checkpoints at a segment end.
+    """
+
+    def __init__(
+        self,
+        config: A2CConfig,
+        model: ActorCritic,
+        optimizer: torch.optim.Optimizer,
+        params: list[nn.Parameter],
+    ) -> None:
+        self.config = config
+        self.model = model
+        self.optimizer = optimizer
+        self.params = params  # the trained ones: a frozen tutor's are not
+        self.checkpoint_path = config.run_dir / CHECKPOINT_NAME
+        self.start_update = self.update = self.episodes = 0
+        self.wall_before = 0.0
+        self.recent: deque[list[float]] = deque(maxlen=RECENT_EPISODES)  # `finished_episodes`
+        self.started = time.perf_counter()
+        self.row: dict[str, float] = {}
+        self.log: ProgressLog | None = None
+
+    @classmethod
+    def start(cls, config: A2CConfig, resume: bool) -> TrainingRun:
+        """A new run's model (the tutor loaded), or the checkpoint's model, Adam, RNG states
+        and counts. Raises `CheckpointError` or ValueError before anything is written."""
+        path = config.run_dir / CHECKPOINT_NAME
+        torch.manual_seed(config.seed)
+        model = build_model(config.as_dict())
+        data = load_checkpoint(path) if resume else None
+        if data is not None:
+            check_resumable(data["config"], config, path)
+            load_model_state(model, data["model_state"], str(path))
+        elif path.exists():
+            raise ValueError(f"{path} exists; pass --resume to continue it or choose another --out")
+        elif config.tutor:
+            try:
+                model.load_tutor(tutor_state(load_checkpoint(Path(config.tutor))))  # type: ignore[operator]
+            except ValueError as error:
+                raise CheckpointError(f"{config.tutor}: {error}") from error
+        if config.freeze_tutor:
+            assert isinstance(model, TutorStudentNet)
+            model.freeze_tutor()
+        params = [p for p in model.parameters() if p.requires_grad]
+        # fused: one kernel per step instead of a loop of elementwise ops per tensor, which
+        # would be a large share of a CPU update.
+        optimizer = torch.optim.Adam(params, lr=config.lr, eps=config.adam_eps, fused=True)
+        run = cls(config, model, optimizer, params)
+        if data is not None:
+            optimizer.load_state_dict(data["optimizer_state"])
+            set_rng_state(data["rng"])
+            run.start_update = run.update = int(data["update"])
+            run.wall_before = float(data.get("wall_time", 0.0))
+            run.recent.extend(data.get("recent_episodes", []))
+            run.episodes = int(data.get("episodes", 0))
+            if run.start_update % config.checkpoint_every:
+                log.info("resuming mid-segment at update %d: correct, not bit-exact", run.update)
+        if run.start_update >= config.num_updates:
+            log.info("%s already has %d of %d updates", path, run.update, config.num_updates)
+        return run
+
+    def elapsed(self) -> float:
+        """Seconds of training, those before the resumed checkpoint included."""
+        return self.wall_before + time.perf_counter() - self.started
+
+    def add_episodes(self, finished: Iterable[list[float]]) -> None:
+        """Count the episodes that ended (`finished_episodes`) into the logged statistics."""
+        for episode in finished:
+            self.recent.append(episode)
+            self.episodes += 1
+
+    def open_log(self, *, resume: bool, bar: bool) -> None:
+        """Start ``progress.csv`` (resuming: keep its rows up to the checkpoint), TensorBoard
+        and, if ``bar``, the progress bar."""
+        keep_until = self.start_update if resume else None
+        self.log = ProgressLog(self.config, self.start_update, keep_until=keep_until, bar=bar)
+
+    def close_log(self) -> None:
+        if self.log is not None:
+            self.log.close()
+
+    def record(self, losses: Losses | None) -> None:
+        """Count, log and (at a segment end) checkpoint an update whose Adam step is done;
+        nothing for None (no update finished)."""
+        if losses is None:
+            return
+        config = self.config
+        self.update += 1
+        seconds = max(time.perf_counter() - self.started, 1e-9)
+        done_steps = (self.update - self.start_update) * config.steps_per_update
+        self.row = {
+            "update": self.update,
+            "agent_steps": self.update * config.steps_per_update,
+            "game_frames": self.update * config.frames_per_update,
+            "wall_time": round(self.elapsed(), 3),
+            "sps": round(done_steps / seconds, 2),
+            "fps": round(done_steps * config.frame_skip / seconds, 2),
+            "episodes": self.episodes,
+            **episode_stats(self.recent),
+            **losses,
+        }
+        if self.log is not None:
+            self.log.write(self.row)
+        if self.update % config.checkpoint_every == 0:
+            self.save()
+
+    def save(self) -> Path:
+        """Write the checkpoint of the updates done so far; returns its path."""
+        return save_checkpoint(
+            self.checkpoint_path,
+            model=self.model,
+            optimizer=self.optimizer,
+            config=self.config.as_dict(),
+            update=self.update,
+            agent_steps=self.update * self.config.steps_per_update,
+            game_frames=self.update * self.config.frames_per_update,
+            wall_time=self.elapsed(),
+            episodes=self.episodes,
+            recent_episodes=list(self.recent),
+        )
+
+    def result(self, checkpoint: Path) -> TrainResult:
+        return TrainResult(
+            model=self.model,
+            update=self.update,
+            agent_steps=self.update * self.config.steps_per_update,
+            game_frames=self.update * self.config.frames_per_update,
+            wall_time=self.elapsed(),
+            episodes=self.episodes,
+            checkpoint=checkpoint,
+            progress=self.config.run_dir / PROGRESS_NAME,
+            last_row=self.row,
+        )
 
 
 # -- helpers of the loop ------------------------------------------------------------------
@@ -525,6 +386,18 @@ class Rollout:
             truncated=torch.zeros(shape, dtype=torch.bool),
             valid=torch.zeros(shape, dtype=torch.bool),
             returns=torch.zeros(shape),
+        )
+
+    def compute_returns(self, next_value: torch.Tensor, gamma: float) -> None:
+        """Fill ``returns``: `n_step_returns`, bootstrapped from ``next_value``."""
+        self.returns = n_step_returns(
+            self.rewards,
+            self.values,
+            self.terminated,
+            self.truncated,
+            self.valid,
+            next_value,
+            gamma,
         )
 
 
@@ -576,22 +449,6 @@ def _normalized(values: torch.Tensor, mask: torch.Tensor, count: torch.Tensor) -
     return (values - mean) / (std + 1e-8)
 
 
-def _behaviour_copy(model: ActorCritic) -> ActorCritic:
-    """A gradient-free copy of ``model`` that collects rollouts while ``model`` learns."""
-    actor = copy.deepcopy(model)
-    for p in actor.parameters():
-        p.requires_grad_(False)
-    return actor
-
-
-@torch.no_grad()
-def _copy_weights(source: nn.Module, target: nn.Module) -> None:
-    for mine, theirs in zip(target.parameters(), source.parameters()):
-        mine.copy_(theirs)
-    for mine, theirs in zip(target.buffers(), source.buffers()):
-        mine.copy_(theirs)
-
-
 def check_resumable(saved: dict[str, Any], config: A2CConfig, path: Path) -> None:
     """Raise CheckpointError if the checkpoint at ``path`` (its ``saved`` config) was trained
     with settings other than ``config``'s, `RESUMABLE_CHANGES` apart."""
@@ -614,151 +471,3 @@ def _check_envs(envs: VectorEnv, num_envs: int, obs_shape: tuple[int, ...]) -> N
     mode = envs.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
     if mode != AutoresetMode.NEXT_STEP:
         raise ValueError(f"the vector env autoresets in {mode} mode; train expects NEXT_STEP")
-
-
-def _finished_episodes(infos: dict[str, Any], done: np.ndarray) -> Iterator[list[float]]:
-    """``[return, length, success, spl]`` of each env whose episode ended at this step."""
-    episode = infos.get("episode", {})
-    for i in np.flatnonzero(done):
-        if not infos.get("_episode", np.zeros(len(done), bool))[i]:
-            continue
-        success = float(infos["success"][i]) if "success" in infos else float("nan")
-        spl = float(infos["spl"][i]) if infos.get("_spl", np.zeros(len(done), bool))[i] else 0.0
-        yield [float(episode["r"][i]), float(episode["l"][i]), success, spl]
-
-
-def _episode_stats(recent: deque[list[float]]) -> dict[str, float]:
-    if not recent:
-        nan = float("nan")
-        return {
-            "episodic_return": nan,
-            "episodic_length": nan,
-            "success_rate": nan,
-            "spl": nan,
-        }
-    r, length, success, spl = np.asarray(recent, dtype=float).mean(axis=0)
-    return {
-        "episodic_return": float(r),
-        "episodic_length": float(length),
-        "success_rate": float(success),
-        "spl": float(spl),
-    }
-
-
-def _prepare_progress_csv(path: Path, keep_until: int | None) -> None:
-    """Start the CSV with its header, or (resuming) drop rows after the checkpoint's update."""
-    from vin_doom.files import write_atomic
-
-    rows: list[dict[str, str]] = []
-    if keep_until is not None and path.exists():
-        with path.open(newline="") as file:
-            rows = [r for r in csv.DictReader(file) if int(float(r["update"])) <= keep_until]
-    lines = [",".join(CSV_FIELDS)] + [",".join(r.get(k, "") for k in CSV_FIELDS) for r in rows]
-    write_atomic(path, "\n".join(lines) + "\n")
-
-
-def _append_row(path: Path, row: dict[str, float]) -> None:
-    with path.open("a", newline="") as file:
-        csv.DictWriter(file, CSV_FIELDS).writerow(row)
-
-
-#: progress.csv column -> TensorBoard tag (the same tags for every agent, CleanRL's).
-TB_TAGS = {
-    "episodic_return": "charts/episodic_return",
-    "episodic_length": "charts/episodic_length",
-    "success_rate": "charts/success_rate",
-    "spl": "charts/spl",
-    "sps": "charts/SPS",
-    "fps": "charts/game_frames_per_second",
-    "loss": "losses/loss",
-    "policy_loss": "losses/policy_loss",
-    "value_loss": "losses/value_loss",
-    "entropy": "losses/entropy",
-    "grad_norm": "losses/grad_norm",
-}
-
-
-def _tensorboard(run_dir: Path, config: A2CConfig) -> Any:
-    from torch.utils.tensorboard import SummaryWriter  # imports tensorboard: seconds, not at import
-
-    writer = SummaryWriter(str(run_dir))
-    table = "\n".join(f"|{k}|{v}|" for k, v in config.as_dict().items())
-    writer.add_text("hyperparameters", f"|param|value|\n|-|-|\n{table}")
-    return writer
-
-
-def _log_tensorboard(writer: Any, row: dict[str, float]) -> None:
-    if writer is None:
-        return
-    for column, tag in TB_TAGS.items():
-        if not math.isnan(row[column]):
-            writer.add_scalar(tag, row[column], int(row["agent_steps"]))
-
-
-class _Sayer:
-    """Log lines: to the logger always, to the console when there is a progress bar."""
-
-    def __init__(self, console: bool) -> None:
-        self.console = console
-
-    def __call__(self, message: str) -> None:
-        if not message:
-            return
-        log.info(message)
-        if self.console:
-            from rich.console import Console
-
-            Console(stderr=True).print(message, highlight=False)
-
-
-@contextlib.contextmanager
-def _progress_bar(enabled: bool, config: A2CConfig, start_update: int) -> Iterator[Callable]:
-    """A rich bar in game frames with frames/s, episode return and success rate."""
-    if not enabled:
-        yield lambda row: None
-        return
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    with Progress(
-        TextColumn(f"[bold]{config.model}[/bold] {config.scene}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("frames"),
-        TimeElapsedColumn(),
-        TextColumn("{task.description}"),
-        console=Console(stderr=True),
-    ) as bar:
-        task = bar.add_task(
-            "",
-            total=config.num_updates * config.frames_per_update,
-            completed=start_update * config.frames_per_update,
-        )
-
-        def show(row: dict[str, float]) -> None:
-            bar.update(
-                task,
-                completed=row["game_frames"],
-                description=(
-                    f"{row['fps']:.0f} frames/s  return {row['episodic_return']:.2f}  "
-                    f"success {row['success_rate']:.2f}  episodes {row['episodes']}"
-                ),
-            )
-
-        yield show
-
-
-@contextlib.contextmanager
-def _sigint_deferred() -> Iterator[None]:
-    """Hold a Ctrl-C until the block is done (main thread only), then raise it."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    received: list[int] = []
-    previous = signal.signal(signal.SIGINT, lambda number, frame: received.append(number))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-    if received:
-        raise KeyboardInterrupt

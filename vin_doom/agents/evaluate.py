@@ -28,23 +28,21 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
+from scipy.stats import binomtest
 from torch.distributions import Categorical
 
 from vin_doom.agents.checkpoint import load_checkpoint, model_from_checkpoint
 
+#: The standard normal's 97.5% quantile: a two-sided 95% interval is mean +- Z95 sd.
 Z95 = 1.959963984540054
 
 
-def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """Wilson score interval of a proportion ``successes / n``."""
+def wilson_interval(successes: int, n: int) -> tuple[float, float]:
+    """95% Wilson score interval of a proportion ``successes / n``; NaN for ``n == 0``."""
     if n == 0:
         return (float("nan"), float("nan"))
-    p = successes / n
-    denominator = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denominator
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denominator
-    # Exactly 0 and 1 at the extremes (rounding would put p itself just outside).
-    return (max(0.0, min(p, centre - half)), min(1.0, max(p, centre + half)))
+    interval = binomtest(successes, n).proportion_ci(confidence_level=0.95, method="wilson")
+    return (float(interval.low), float(interval.high))
 
 
 def normal_interval(values: np.ndarray, z: float = Z95) -> tuple[float, float]:
@@ -57,6 +55,17 @@ def normal_interval(values: np.ndarray, z: float = Z95) -> tuple[float, float]:
 
 def _estimate(mean: float, interval: tuple[float, float]) -> dict[str, float]:
     return {"mean": float(mean), "low": float(interval[0]), "high": float(interval[1])}
+
+
+def _success_estimate(successes: int, n: int) -> dict[str, float]:
+    """The success rate with its Wilson interval."""
+    return _estimate(successes / n, wilson_interval(successes, n))
+
+
+def _spl_estimate(spls: np.ndarray) -> dict[str, float]:
+    """The mean SPL with its normal interval, clipped to SPL's range [0, 1]."""
+    low, high = normal_interval(spls)
+    return _estimate(spls.mean(), (max(low, 0.0), min(high, 1.0)))
 
 
 def evaluate(
@@ -97,56 +106,65 @@ def _evaluate_model(
     """`evaluate` with the checkpoint already loaded (`evaluate_scenes` loads it once:
     building a model costs seconds of weight initialisation)."""
     config = data["config"]
-    # One env in this process, its engine in another: one torch thread is fastest, and
-    # torch's spinning threads on a busy core made a forward pass 50x slower here.
+    # One env in this process, its engine in another: one torch thread, as in training (see
+    # `A2CConfig.torch_threads`).
     torch.set_num_threads(1)
     env = (make_env or _training_env)(config, scene)
     generator = torch.Generator().manual_seed(seed)
-    per_episode = []
     try:
-        for i in range(episodes):
-            obs, info = env.reset(seed=seed + i)
-            total, done = 0.0, False
-            while not done:
-                with torch.no_grad():
-                    logits, _ = model(torch.as_tensor(np.asarray(obs))[None])
-                if greedy:
-                    action = int(logits.argmax(dim=1))
-                else:
-                    probs = Categorical(logits=logits).probs
-                    action = int(torch.multinomial(probs, 1, generator=generator))
-                obs, reward, terminated, truncated, info = env.step(action)
-                total += float(reward)
-                done = terminated or truncated
-            steps = int(info.get("steps", 0))
-            per_episode.append(
-                {
-                    "seed": seed + i,
-                    "success": bool(info.get("success", False)),
-                    "spl": float(info.get("spl", 0.0)),
-                    "reward": total,
-                    "steps": steps,
-                    "frames": int(info.get("tics", steps * int(config["frame_skip"]))),
-                }
-            )
+        per_episode = [
+            _run_episode(env, model, seed + i, greedy, generator, int(config["frame_skip"]))
+            for i in range(episodes)
+        ]
     finally:
         env.close()
     column = {k: np.array([e[k] for e in per_episode], dtype=float) for k in per_episode[0]}
-    successes = int(column["success"].sum())
     result: dict[str, Any] = {
         "checkpoint": str(checkpoint),
         "model": data["model"],
         "scene": scene,
         "episodes": episodes,
         "greedy": greedy,
-        "success_rate": _estimate(successes / episodes, wilson_interval(successes, episodes)),
+        "success_rate": _success_estimate(int(column["success"].sum()), episodes),
+        "spl": _spl_estimate(column["spl"]),
     }
-    low, high = normal_interval(column["spl"])
-    result["spl"] = _estimate(column["spl"].mean(), (max(low, 0.0), min(high, 1.0)))
     for name, key in (("reward", "reward"), ("length_steps", "steps"), ("length_frames", "frames")):
         result[name] = _estimate(column[key].mean(), normal_interval(column[key]))
     result["per_episode"] = per_episode
     return result
+
+
+def _run_episode(
+    env: gym.Env,
+    model: torch.nn.Module,
+    seed: int,
+    greedy: bool,
+    generator: torch.Generator,
+    frame_skip: int,
+) -> dict[str, Any]:
+    """One episode from ``env.reset(seed=seed)``: its seed, success, SPL, reward and length."""
+    obs, info = env.reset(seed=seed)
+    total, done = 0.0, False
+    while not done:
+        with torch.no_grad():
+            logits, _ = model(torch.as_tensor(np.asarray(obs))[None])
+        if greedy:
+            action = int(logits.argmax(dim=1))
+        else:
+            probs = Categorical(logits=logits).probs
+            action = int(torch.multinomial(probs, 1, generator=generator))
+        obs, reward, terminated, truncated, info = env.step(action)
+        total += float(reward)
+        done = terminated or truncated
+    steps = int(info.get("steps", 0))
+    return {
+        "seed": seed,
+        "success": bool(info.get("success", False)),
+        "spl": float(info.get("spl", 0.0)),
+        "reward": total,
+        "steps": steps,
+        "frames": int(info.get("tics", steps * frame_skip)),
+    }
 
 
 def _training_env(config: dict[str, Any], scene: str) -> gym.Env:
@@ -212,7 +230,6 @@ def evaluate_scenes(
     episodes = [e for result in per_scene.values() for e in result["per_episode"]]
     successes = sum(e["success"] for e in episodes)
     spls = np.array([e["spl"] for e in episodes], dtype=float)
-    low, high = normal_interval(spls)
     return {
         "checkpoint": str(checkpoint),
         "model": next(iter(per_scene.values()))["model"],
@@ -221,10 +238,8 @@ def evaluate_scenes(
         "episodes_per_scene": episodes_per_scene,
         "episodes": len(episodes),
         "greedy": greedy,
-        "success_rate": _estimate(
-            successes / len(episodes), wilson_interval(successes, len(episodes))
-        ),
-        "spl": _estimate(spls.mean(), (max(low, 0.0), min(high, 1.0))),
+        "success_rate": _success_estimate(successes, len(episodes)),
+        "spl": _spl_estimate(spls),
         "per_scene": per_scene,
     }
 

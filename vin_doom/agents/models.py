@@ -34,6 +34,8 @@ import torch
 from torch import nn
 from torch.distributions import Categorical
 
+from vin_doom.agents.config import MODEL_PRECISIONS, MODELS, PRECISIONS, choices
+
 __all__ = [
     "DEFAULT_CHANNELS",
     "DEFAULT_FRAME_SIZE",
@@ -41,9 +43,8 @@ __all__ = [
     "DEFAULT_KERNELS",
     "DEFAULT_STRIDES",
     "HIDDEN_SIZE",
-    "MODELS",
+    "MODEL_CLASSES",
     "NUM_ACTIONS",
-    "PRECISIONS",
     "A2CNet",
     "ATSNet",
     "ActorCritic",
@@ -81,11 +82,6 @@ ACTOR_GAIN = 0.01
 CRITIC_GAIN = 1.0
 #: Gain for the attention projections W_Q, W_K, W_V, W_O (linear maps, no ReLU after).
 ATTENTION_GAIN = 1.0
-#: Arithmetic of the feature extractors. bf16 (bfloat16 autocast, float32 weights, heads and
-#: optimizer): on a CPU with AMX or AVX512-BF16 an A2C update took 18 ms instead of 30
-#: here (batch 40), ATS 42 instead of 65; the heads stay float32 so values and
-#: log-probabilities keep float32 resolution.
-PRECISIONS = ("fp32", "bf16")
 #: Residual scale of the attention block at init (see `SelfAttention2d`).
 DEFAULT_GAMMA_INIT = 0.0
 
@@ -163,9 +159,8 @@ class FeatureExtractor(nn.Module):
         return self.out_channels, height, width
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        # NHWC input makes oneDNN pick its channels-last CPU kernels: an A2C update (batch
-        # 40, forward + backward) about 20% cheaper here. The weights stay NCHW, so any
-        # init (SB3's orthogonal_ included) still works on them.
+        # NHWC input makes oneDNN pick its faster channels-last CPU kernels. The weights
+        # stay NCHW, so any init (SB3's orthogonal_ included) still works on them.
         return self.net(_to_float(x.contiguous(memory_format=torch.channels_last)))
 
 
@@ -274,13 +269,13 @@ class ActorCritic(nn.Module):
     @property
     def precision(self) -> str:
         """``"fp32"``, or ``"bf16"``: the feature extractors (convolutions, attention) run
-        under bfloat16 autocast, the heads and the weights stay float32 (see `PRECISIONS`)."""
+        under bfloat16 autocast, the heads and the weights stay float32 (see `MODEL_PRECISIONS`)."""
         return self._precision
 
     @precision.setter
     def precision(self, value: str) -> None:
-        if value not in PRECISIONS:
-            raise ValueError(f"unknown precision {value!r}; choose one of {PRECISIONS}")
+        if value not in MODEL_PRECISIONS:
+            raise ValueError(f"unknown precision {value!r}; choose {choices(MODEL_PRECISIONS)}")
         self._precision = value
 
     def features(self, x: torch.Tensor) -> torch.Tensor:
@@ -313,7 +308,7 @@ class ActorCritic(nn.Module):
         log-probability and the state value, for rollouts.
 
         `get_action_and_value` without the entropies and the `Categorical` (whose argument
-        checks cost 20% of a batch-2 forward pass here) a rollout does not need.
+        checks are slow at a rollout's small batch) a rollout does not need.
         """
         return sample_action(*self(x))
 
@@ -345,16 +340,16 @@ def traced(model: ActorCritic, example: torch.Tensor) -> Callable[..., Any]:
     """``model``'s forward as a TorchScript trace, for acting without gradients.
 
     The trace reads the model's own parameters (a later in-place weight update is seen) and
-    computes the same numbers; it skips the Python of each op and module call, which at the
-    batch of a rollout step is 40% of the forward pass (A2C at batch 2: 0.68 ms instead of
-    1.16 here). It is fixed to ``example``'s shape and dtype and to ``model.precision``.
-    ``torch.jit.trace`` is deprecated in torch 2.13 for ``torch.compile``, which here took
-    23 s to compile the A2C forward and ran it in 0.80 ms; where the trace is missing or
-    fails, the model itself is returned.
+    computes the same numbers; it skips the Python of each op and module call, a large share
+    of the forward pass at the batch of a rollout step. It is fixed to ``example``'s shape
+    and dtype and to ``model.precision``. Where the trace fails, the model itself is returned.
     """
     with torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore", torch.jit.TracerWarning)  # the baked-in shape checks
-        warnings.simplefilter("ignore", DeprecationWarning)
+        # Deprecated for torch.compile/torch.export, but neither is as fast at this batch.
+        warnings.filterwarnings(
+            "ignore", r"`torch\.jit\.trace(_method)?` is deprecated", DeprecationWarning
+        )
         try:
             return torch.jit.trace(model, example, check_trace=False)
         except Exception:  # eager is always correct, only slower
@@ -541,7 +536,8 @@ class ATSNet(TutorStudentNet):
         super().__init__(attention=True, **kwargs)
 
 
-MODELS: dict[str, type[ActorCritic]] = {"a2c": A2CNet, "ts": TutorStudentNet, "ats": ATSNet}
+#: Each of `MODELS`' names -> its network class.
+MODEL_CLASSES: dict[str, type[ActorCritic]] = dict(zip(MODELS, (A2CNet, TutorStudentNet, ATSNet)))
 
 
 def make_model(
@@ -557,17 +553,18 @@ def make_model(
     ``gamma_init`` for ATS).
     """
     key = name.lower()
-    if key not in MODELS:
-        raise ValueError(f"unknown model {name!r}; choose one of {sorted(MODELS)}")
-    return MODELS[key](
+    if key not in MODEL_CLASSES:
+        raise ValueError(f"unknown model {name!r}; choose {choices(MODELS)}")
+    return MODEL_CLASSES[key](
         in_channels=in_channels, frame_size=frame_size, num_actions=num_actions, **kwargs
     )
 
 
 def native_bf16() -> bool:
-    """Whether this CPU has bfloat16 instructions oneDNN uses (AVX512-BF16 or AMX); without
-    them bf16 is emulated and slower than fp32."""
-    return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    """Whether this CPU has bfloat16 instructions (AVX512-BF16 or AMX on x86, BF16 on ARM);
+    without them bf16 is emulated and slower than fp32."""
+    capabilities = torch.cpu.get_capabilities()
+    return any(bool(capabilities.get(name)) for name in ("avx512_bf16", "amx_bf16", "bf16"))
 
 
 def resolve_precision(precision: str) -> str:
@@ -575,7 +572,7 @@ def resolve_precision(precision: str) -> str:
     if precision == "auto":
         return "bf16" if native_bf16() else "fp32"
     if precision not in PRECISIONS:
-        raise ValueError(f"unknown precision {precision!r}; choose auto, fp32 or bf16")
+        raise ValueError(f"unknown precision {precision!r}; choose {choices(PRECISIONS)}")
     return precision
 
 

@@ -1,0 +1,132 @@
+"""Who runs the A2C updates: the training loop itself, or a background thread.
+
+Both learners have one interface. `Learner.submit` hands over a rollout and returns the
+losses of the update that finished meanwhile, if one did; `Learner.wait` waits for an update
+still in flight and returns its losses; `Learner.close` ends the learner. `Learner.actor`
+is the module that collects the rollouts.
+
+- `SyncLearner` updates inside `submit`, which returns that update's losses; the actor is
+  the model itself (strict A2C), and `wait` has nothing to wait for.
+- `ThreadedLearner` updates in a thread while the loop collects the next rollout; `submit`
+  first waits for the previous update and returns its losses. The actor is a gradient-free
+  copy of the model that takes the model's weights each time an update finishes, so the
+  policy that acts lags one update behind (as in A3C).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import signal
+import threading
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import Any
+
+import torch
+from torch import nn
+
+#: The logged losses of one update.
+Losses = dict[str, float]
+#: One update: a rollout in, its losses out.
+Update = Callable[[Any], Losses]
+
+
+class Learner:
+    """Runs ``update(rollout)`` for each submitted rollout; see the module docstring."""
+
+    def __init__(self, actor: nn.Module, update: Update) -> None:
+        self.actor = actor
+        self._update = update
+
+    def submit(self, rollout: Any) -> Losses | None:
+        """Train on ``rollout`` (its returns computed); the losses of the update that
+        finished meanwhile (this one, or the previous one), or None."""
+        raise NotImplementedError
+
+    def wait(self) -> Losses | None:
+        """The losses of the update still in flight, once it is done; None if none is."""
+        return None
+
+    def close(self) -> None:
+        """Release what the learner holds (an update in flight completes first)."""
+
+    def __enter__(self) -> Learner:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+
+class SyncLearner(Learner):
+    """Each update runs in `submit`; a Ctrl-C during it is held until its Adam step is done
+    (a checkpoint never holds half an optimizer step)."""
+
+    def submit(self, rollout: Any) -> Losses | None:
+        with sigint_deferred():
+            return self._update(rollout)
+
+
+class ThreadedLearner(Learner):
+    """Each update runs in a background thread; `submit` first waits for the previous one,
+    so one update at most is in flight and the actor never reads half-updated weights."""
+
+    def __init__(self, model: nn.Module, update: Update) -> None:
+        super().__init__(behaviour_copy(model), update)
+        self._model = model
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="vin-learner")
+        self._running: Future[Losses] | None = None
+
+    def submit(self, rollout: Any) -> Losses | None:
+        losses = self.wait()
+        self._running = self._pool.submit(self._update, rollout)
+        return losses
+
+    def wait(self) -> Losses | None:
+        if self._running is None:
+            return None
+        losses = self._running.result()
+        self._running = None
+        copy_weights(self._model, self.actor)
+        return losses
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True)
+
+
+def make_learner(model: nn.Module, update: Update, overlap: bool) -> Learner:
+    """`ThreadedLearner` if ``overlap``, else `SyncLearner`."""
+    return (ThreadedLearner if overlap else SyncLearner)(model, update)
+
+
+def behaviour_copy(model: nn.Module) -> nn.Module:
+    """A gradient-free copy of ``model`` that collects rollouts while ``model`` learns."""
+    actor = copy.deepcopy(model)
+    for p in actor.parameters():
+        p.requires_grad_(False)
+    return actor
+
+
+@torch.no_grad()
+def copy_weights(source: nn.Module, target: nn.Module) -> None:
+    """``target``'s parameters and buffers := ``source``'s, in place."""
+    for mine, theirs in zip(target.parameters(), source.parameters()):
+        mine.copy_(theirs)
+    for mine, theirs in zip(target.buffers(), source.buffers()):
+        mine.copy_(theirs)
+
+
+@contextlib.contextmanager
+def sigint_deferred() -> Iterator[None]:
+    """Hold a Ctrl-C until the block is done (main thread only), then raise it."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda number, frame: received.append(number))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if received:
+        raise KeyboardInterrupt
