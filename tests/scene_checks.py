@@ -44,7 +44,9 @@ def _episodes_job(args: tuple[Path, str, int, int]) -> list[str]:
     return oracle_episodes(*args)
 
 
-def oracle_episodes_everywhere(folder: Path, scenes: list[str], episodes: int, seed: int = 0):
+def oracle_episodes_everywhere(
+    folder: Path, scenes: list[str], episodes: int, seed: int = 0
+) -> list[str]:
     """`oracle_episodes` for many scenes, on every core; returns all failures."""
     import os
     from concurrent.futures import ProcessPoolExecutor

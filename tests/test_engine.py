@@ -11,7 +11,6 @@ import pytest
 from conftest import REPO, gone
 
 from vin_doom.doom.engine import Engine, EngineCrashedError
-from vin_doom.envs.env import VinEnv
 
 pytestmark = pytest.mark.engine
 WADS = REPO / "wads"
@@ -48,6 +47,8 @@ def test_engine_dies_with_its_python_parent(tmp_path):
 
 
 def test_crash_mid_episode_is_a_clear_error_and_reset_restarts(in_tmp_cwd):
+    from vin_doom.envs.env import VinEnv  # imports ViZDoom: only where the engine runs
+
     env = VinEnv("1bed", wads_dir=WADS)
     try:
         env.reset(seed=0)

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import reference_path
 from PIL import Image, ImageDraw
 from scipy import ndimage as ndi
 from skimage.draw import polygon
@@ -23,7 +24,6 @@ TILE = (245, 241, 229)
 KITCHEN = (134, 127, 121)  # as dark as a wall, but warm
 WALL_PX = 12
 
-REFERENCE_DIR = Path(__file__).resolve().parents[2] / "shared" / "vin-reference" / "floorplans"
 ANNOTATION_DIR = Path(__file__).resolve().parent / "data" / "reference_annotations"
 
 
@@ -271,20 +271,10 @@ def _reference_cases() -> list[str]:
     return sorted(p.stem for p in ANNOTATION_DIR.glob("*.json"))
 
 
-@pytest.fixture(scope="module")
-def reference_dir() -> Path:
-    if not REFERENCE_DIR.is_dir():
-        pytest.skip(f"../shared/vin-reference not found: {REFERENCE_DIR} does not exist")
-    return REFERENCE_DIR
-
-
 @pytest.mark.parametrize("stem", _reference_cases())
-def test_reference_plan_matches_hand_annotation(stem: str, reference_dir: Path) -> None:
+def test_reference_plan_matches_hand_annotation(stem: str) -> None:
     annotation = json.loads((ANNOTATION_DIR / f"{stem}.json").read_text(encoding="utf-8"))
-    path = reference_dir / annotation["image"]
-    if not path.is_file():
-        pytest.skip(f"../shared/vin-reference not found: {path} is missing")
-    mask = load_image_plan(path)
+    mask = load_image_plan(reference_path("floorplans", annotation["image"]))
     free = mask.free
     assert free.shape == (800, 800)
     assert mask.goal_px is None

@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
-import vizdoom as vzd
 
 from vin_doom.build.scenes import build_scene
 from vin_doom.doom.engine import Engine
 from vin_doom.doom.scenario import EPISODE_TIMEOUT_TICS, MAP_EXIT_REWARD, read_scene_info
 from vin_doom.world.oracle import GeodesicOracle
+
+if TYPE_CHECKING:  # imported in the tests: collecting them must not need ViZDoom
+    import vizdoom as vzd
 
 pytestmark = pytest.mark.engine
 
@@ -52,6 +55,8 @@ def run_oracle(game: vzd.DoomGame, oracle: GeodesicOracle, max_steps: int = 600)
 
 def test_stock_vizdoom_runs_the_cfg(scene, tmp_path, monkeypatch):
     """No vin_doom code: DoomGame().load_config() and play."""
+    import vizdoom as vzd
+
     folder, info = scene
     monkeypatch.chdir(tmp_path)  # stock ViZDoom writes _vizdoom.ini here; keep it in tmp
     game = vzd.DoomGame()

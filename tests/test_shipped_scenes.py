@@ -12,8 +12,8 @@ from scene_checks import oracle_episodes_everywhere
 
 from vin_doom.build.scenes import SCENE_SUFFIXES, build_folder, find_plans
 from vin_doom.doom.folders import INDEX_FILE
-from vin_doom.plans.sets import CANONICAL_SCENES
 from vin_doom.doom.scenario import read_scene_info
+from vin_doom.plans.sets import CANONICAL_SCENES
 
 PLANS, WADS = REPO / "plans", REPO / "wads"
 SHIPPED = [f"{k}bed-{n:02d}" for k in range(1, 5) for n in range(1, 21)]

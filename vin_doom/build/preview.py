@@ -39,7 +39,13 @@ def top_view(grid: NavGrid, loops: Sequence[Loop], placement: Placement) -> Imag
     return TopDownMap(grid, loops, placement.goal, side=TOP_VIEW_SIDE).draw(markers)
 
 
-def _arrow(draw: ImageDraw.ImageDraw, at: tuple[float, float], angle: int, colour, size: float):
+def _arrow(
+    draw: ImageDraw.ImageDraw,
+    at: tuple[float, float],
+    angle: int,
+    colour: tuple[int, int, int],
+    size: float,
+) -> None:
     x, y = at
     a = math.radians(angle)
     tip = (x + 2.5 * size * math.cos(a), y - 2.5 * size * math.sin(a))

@@ -13,7 +13,7 @@ import os
 import shutil
 import tempfile
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,7 +32,7 @@ from vin_doom.files import write_atomic
 from vin_doom.plans.load import load_plan
 from vin_doom.plans.plan import DEFAULT_UNITS_PER_M, PLAN_SUFFIXES, PlanError
 from vin_doom.plans.sets import CANONICAL_SCENES
-from vin_doom.world.geometry import wall_loops
+from vin_doom.world.geometry import Loop, wall_loops
 from vin_doom.world.grid import grid_from_mask
 from vin_doom.world.placement import place
 
@@ -148,7 +148,9 @@ def _plan_for(name: str, wads_dir: Path | None) -> tuple[Path, Path]:
     raise not_found(name, wads_dir)
 
 
-def _design_scene(plan: Path, options: BuildOptions):
+def _design_scene(
+    plan: Path, options: BuildOptions
+) -> tuple[SceneInfo, list[Loop], tuple[str, ...]]:
     """Plan -> mask -> grid -> placement and wall loops, all in memory."""
     try:
         source_bytes = plan.read_bytes()
@@ -184,7 +186,7 @@ def build_folder(
     options: BuildOptions = BuildOptions(),
     *,
     jobs: int | None = None,
-    on_result=None,
+    on_result: Callable[[BuildResult], None] | None = None,
 ) -> BatchResult:
     """Build many plans (in ``jobs`` processes), then write aliases and the index."""
     plans = list(plans)

@@ -28,8 +28,10 @@ import threading
 import warnings
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import vizdoom as vzd
+if TYPE_CHECKING:  # imported where used: the build and the plan tests run without ViZDoom
+    import vizdoom as vzd
 
 _INIT_LOCK = threading.Lock()
 _PR_SET_PDEATHSIG = 1
@@ -68,6 +70,8 @@ def _write_launcher(folder: str) -> str | None:
     """An executable that starts the real ViZDoom binary with a parent-death signal."""
     if not sys.platform.startswith("linux"):
         return None
+    import vizdoom as vzd
+
     binary = os.path.join(os.path.dirname(vzd.__file__), "vizdoom")
     if not os.access(binary, os.X_OK):
         return None
@@ -137,6 +141,8 @@ class Engine:
         configure: Callable[[vzd.DoomGame], None] | None = None,
         seed: int | None = None,
     ) -> None:
+        import vizdoom as vzd
+
         self._scratch = tempfile.mkdtemp(prefix="vin-doom-engine-")
         try:
             game = vzd.DoomGame()

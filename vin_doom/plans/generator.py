@@ -79,6 +79,23 @@ OPENING_MARGIN_M = 0.2
 #: Interior doors keep this far (cm) from the entrance door's swing.
 ENTRANCE_SWING_MARGIN_CM = 30
 MIN_WINDOW_M = 0.6
+#: Chance that an exterior wall gets a window, and the window's width range (m), per room kind.
+WINDOW_P = {
+    "living": 0.95,
+    "bedroom": 0.9,
+    "kitchen": 0.75,
+    "bath": 0.5,
+    "corridor": 0.15,
+    "balcony": 0.9,
+}
+WINDOW_WIDTH_M = {
+    "living": (1.5, 3.0),
+    "bedroom": (1.2, 2.1),
+    "kitchen": (0.9, 1.5),
+    "bath": (0.6, 0.9),
+    "corridor": (0.8, 1.2),
+    "balcony": (1.5, 4.0),
+}
 
 # --- drawing ---------------------------------------------------------------------
 PX_PER_M_RANGE = (40.0, 55.0)
@@ -520,10 +537,35 @@ def _swing_blocks(ent: _Seg, e0: int, e1: int, door: _Seg, d0: int, d1: int) -> 
 
 def _layout(bedrooms: int, rng: np.random.Generator) -> _Layout:
     """One random apartment; raises `_Reject` when the draw is unusable."""
+    width, height = _footprint(bedrooms, rng)
+    labels, rects = _room_rects(bedrooms, width, height, rng)
+    if rng.random() < NOTCH_P:
+        _notch(labels, rects, width, height, rng)
+    labels, edges = _assign_kinds(labels, rects, rng)
+    if rng.random() < BALCONY_P:
+        _add_balcony(labels, rects, edges, rng)
+    segs = _segments(rects)
+    kinds = [_kind(lab) for lab in labels]
+    thickness = _wall_thickness(segs, kinds, rng)
+    doors = _doors(edges, _usable_walls(segs), kinds, rng)
+    ent_seg, ent_span = _entrance(segs, kinds, doors, rng)
+    windows = _windows(segs, kinds, rects, ent_seg, ent_span, rng)
+    return _Layout(labels, rects, segs, thickness, doors, (ent_seg, *ent_span), windows)
+
+
+def _footprint(bedrooms: int, rng: np.random.Generator) -> tuple[int, int]:
+    """(width, height) in cm of the bounding rectangle, within the side limits."""
     area = rng.uniform(*AREA_RANGE_M2[bedrooms]) * 1e4
     ratio = rng.uniform(0.75, 1.45)
     width = _snap(min(MAX_SIDE_M * 100, max(MIN_WIDTH_M * 100, math.sqrt(area * ratio))))
     height = _snap(min(MAX_SIDE_M * 100, max(MIN_HEIGHT_M * 100, area / width)))
+    return width, height
+
+
+def _room_rects(
+    bedrooms: int, width: int, height: int, rng: np.random.Generator
+) -> tuple[list[str], list[Rect]]:
+    """Labels and rectangles of a split of the footprint whose rooms are all room-like."""
     want_corridor = rng.random() < CORRIDOR_P[bedrooms]
     for _ in range(TREEMAP_TRIES):
         items = _programme(bedrooms, rng)
@@ -533,88 +575,91 @@ def _layout(bedrooms: int, rng: np.random.Generator) -> _Layout:
         else:
             _treemap((0, 0, width, height), items, rng, [want_corridor], placed)
         if all(_room_ok(lab if lab in PUBLIC_KINDS else "any", r) for lab, r in placed):
-            break
-    else:
-        raise _Reject
-    labels = [lab for lab, _ in placed]
-    rects = [r for _, r in placed]
+            return [lab for lab, _ in placed], [r for _, r in placed]
+    raise _Reject
 
-    # Notches: pull an edge room's outer wall inwards (L-shapes, recesses).
-    if rng.random() < NOTCH_P:
-        for _ in range(int(rng.integers(1, 3))):
-            cands = [i for i, lab in enumerate(labels) if lab != "living"]
-            i = int(rng.choice(cands))
-            x0, y0, x1, y1 = rects[i]
-            sides = [
-                s
-                for s, on in (
-                    ("l", x0 == 0),
-                    ("r", x1 == width),
-                    ("t", y0 == 0),
-                    ("b", y1 == height),
-                )
-                if on
-            ]
-            if not sides:
-                continue
-            side = sides[int(rng.integers(len(sides)))]
-            span = (x1 - x0) if side in "lr" else (y1 - y0)
-            d = _snap(span * rng.uniform(0.2, 0.45))
-            x0, y0, x1, y1 = {
-                "l": (x0 + d, y0, x1, y1),
-                "r": (x0, y0, x1 - d, y1),
-                "t": (x0, y0 + d, x1, y1),
-                "b": (x0, y0, x1, y1 - d),
-            }[side]
-            rects[i] = (x0, y0, x1, y1)
 
-    # Room kinds: the treemap fixed the sizes; permute the private and service
-    # labels over the rectangles until every room is furnishable and reachable
-    # the way real apartments are (see `_door_tree`).
+def _notch(
+    labels: list[str], rects: list[Rect], width: int, height: int, rng: np.random.Generator
+) -> None:
+    """Pull the outer wall of one or two edge rooms inwards (L-shapes, recesses)."""
+    for _ in range(int(rng.integers(1, 3))):
+        cands = [i for i, lab in enumerate(labels) if lab != "living"]
+        i = int(rng.choice(cands))
+        x0, y0, x1, y1 = rects[i]
+        on_edge = (("l", x0 == 0), ("r", x1 == width), ("t", y0 == 0), ("b", y1 == height))
+        sides = [s for s, on in on_edge if on]
+        if not sides:
+            continue
+        side = sides[int(rng.integers(len(sides)))]
+        span = (x1 - x0) if side in "lr" else (y1 - y0)
+        d = _snap(span * rng.uniform(0.2, 0.45))
+        rects[i] = {
+            "l": (x0 + d, y0, x1, y1),
+            "r": (x0, y0, x1 - d, y1),
+            "t": (x0, y0 + d, x1, y1),
+            "b": (x0, y0, x1, y1 - d),
+        }[side]
+
+
+def _assign_kinds(
+    labels: list[str], rects: list[Rect], rng: np.random.Generator
+) -> tuple[list[str], list[tuple[int, int]]]:
+    """Labels that make every room furnishable and reachable, and the door tree.
+
+    The treemap fixed the sizes; the private and service labels are permuted
+    over the rectangles until the rooms connect the way real apartments do
+    (see `_door_tree`).
+    """
     usable = _usable_walls(_segments(rects))
     movable = [i for i, lab in enumerate(labels) if lab not in PUBLIC_KINDS]
     for _ in range(LABEL_TRIES):
         if all(_room_ok(labels[i], rects[i]) for i in range(len(rects))):
             edges = _door_tree([_kind(lab) for lab in labels], usable, rng)
             if edges is not None:
-                break
+                return labels, edges
         perm = rng.permutation(movable)
         labels = [
             labels[int(perm[movable.index(i)])] if i in movable else lab
             for i, lab in enumerate(labels)
         ]
-    else:
-        raise _Reject
+    raise _Reject
 
-    # Balcony: protrudes from an exterior wall of the living room or a bedroom
-    # and opens onto it.
-    if rng.random() < BALCONY_P:
-        hosts = [
-            s
-            for s in _segments(rects)
-            if s.other is None
-            and s.b - s.a >= 260
-            and (
-                labels[s.room] == "living"
-                or (_kind(labels[s.room]) == "bedroom" and rng.random() < 0.4)
-            )
-        ]
-        if hosts:
-            s = hosts[int(rng.integers(len(hosts)))]
-            w = min(s.b - s.a, _snap(rng.uniform(2.4, 4.5) * 100))
-            start = s.a + _snap(rng.uniform(0, s.b - s.a - w))
-            depth = _snap(rng.uniform(*BALCONY_DEPTH_M) * 100)
-            p, q = (s.pos, s.pos + s.normal * depth)
-            lo, hi = min(p, q), max(p, q)
-            r = (lo, start, hi, start + w) if s.vertical else (start, lo, start + w, hi)
-            if not _overlaps(r, rects):
-                labels.append("balcony")
-                rects.append(r)
-                edges.append((s.room, len(rects) - 1))
 
-    segs = _segments(rects)
-    usable = _usable_walls(segs)
-    kinds = [_kind(lab) for lab in labels]
+def _add_balcony(
+    labels: list[str], rects: list[Rect], edges: list[tuple[int, int]], rng: np.random.Generator
+) -> None:
+    """Maybe a balcony protruding from an exterior wall of the living room or a
+    bedroom, with a door onto it (appended to ``labels``, ``rects`` and ``edges``)."""
+    hosts = [
+        s
+        for s in _segments(rects)
+        if s.other is None
+        and s.b - s.a >= 260
+        and (
+            labels[s.room] == "living"
+            or (_kind(labels[s.room]) == "bedroom" and rng.random() < 0.4)
+        )
+    ]
+    if not hosts:
+        return
+    s = hosts[int(rng.integers(len(hosts)))]
+    w = min(s.b - s.a, _snap(rng.uniform(2.4, 4.5) * 100))
+    start = s.a + _snap(rng.uniform(0, s.b - s.a - w))
+    depth = _snap(rng.uniform(*BALCONY_DEPTH_M) * 100)
+    p, q = (s.pos, s.pos + s.normal * depth)
+    lo, hi = min(p, q), max(p, q)
+    r = (lo, start, hi, start + w) if s.vertical else (start, lo, start + w, hi)
+    if not _overlaps(r, rects):
+        labels.append("balcony")
+        rects.append(r)
+        edges.append((s.room, len(rects) - 1))
+
+
+def _wall_thickness(
+    segs: list[_Seg], kinds: list[str], rng: np.random.Generator
+) -> dict[tuple[int, int], float]:
+    """Thickness (m) of each shared wall, by room pair: a balcony's is an outer wall."""
     thickness: dict[tuple[int, int], float] = {}
     for s in segs:
         if s.other is not None:
@@ -622,13 +667,22 @@ def _layout(bedrooms: int, rng: np.random.Generator) -> _Layout:
             if key not in thickness:
                 outer = "balcony" in (kinds[s.room], kinds[s.other])
                 thickness[key] = EXTERIOR_WALL_M if outer else float(rng.choice(INTERIOR_WALLS_M))
+    return thickness
+
+
+def _doors(
+    edges: list[tuple[int, int]],
+    usable: dict[tuple[int, int], list[_Seg]],
+    kinds: list[str],
+    rng: np.random.Generator,
+) -> list[tuple[int, int, _Seg, int, int, bool]]:
+    """A door on each tree edge, sometimes one more onto a public room (a loop)."""
     edges = [(min(a, b), max(a, b)) for a, b in edges]
     extra = [
         k for k in sorted(usable) if k not in edges and _door_cost(kinds[k[0]], kinds[k[1]]) <= 1.0
     ]
     if extra and rng.random() < 0.35:
         edges.append(extra[int(rng.integers(len(extra)))])
-
     doors = []
     for a, b in edges:
         options = usable[(a, b)]
@@ -640,8 +694,17 @@ def _layout(bedrooms: int, rng: np.random.Generator) -> _Layout:
             raise _Reject
         sliding = "balcony" in (kinds[a], kinds[b]) and rng.random() < 0.5
         doors.append((a, b, s, span[0], span[1], sliding))
+    return doors
 
-    # Entrance: in an exterior wall of the living room or corridor (or kitchen).
+
+def _entrance(
+    segs: list[_Seg],
+    kinds: list[str],
+    doors: list[tuple[int, int, _Seg, int, int, bool]],
+    rng: np.random.Generator,
+) -> tuple[_Seg, tuple[int, int]]:
+    """The entrance door: in an exterior wall of the living room or corridor (or
+    kitchen), clear of the interior doors."""
     ext = [s for s in segs if s.other is None and kinds[s.room] != "balcony"]
     ent_w = _snap(rng.uniform(*ENTRANCE_WIDTH_M) * 100, 1)
     cands = [s for s in ext if kinds[s.room] in PUBLIC_KINDS and s.b - s.a >= ent_w + 60]
@@ -655,56 +718,56 @@ def _layout(bedrooms: int, rng: np.random.Generator) -> _Layout:
         _swing_blocks(ent_seg, *ent_span, s, d0, d1) for _, _, s, d0, d1, _ in doors
     ):
         raise _Reject
+    return ent_seg, ent_span
 
-    # Windows (some as bay windows) in the remaining exterior wall.
-    window_p = {
-        "living": 0.95,
-        "bedroom": 0.9,
-        "kitchen": 0.75,
-        "bath": 0.5,
-        "corridor": 0.15,
-        "balcony": 0.9,
-    }
-    window_w = {
-        "living": (1.5, 3.0),
-        "bedroom": (1.2, 2.1),
-        "kitchen": (0.9, 1.5),
-        "bath": (0.6, 0.9),
-        "corridor": (0.8, 1.2),
-        "balcony": (1.5, 4.0),
-    }
-    windows = []
+
+def _windows(
+    segs: list[_Seg],
+    kinds: list[str],
+    rects: list[Rect],
+    ent_seg: _Seg,
+    ent_span: tuple[int, int],
+    rng: np.random.Generator,
+) -> list[tuple[_Seg, int, int, Rect | None]]:
+    """Windows (some bedroom ones as bay windows) in the exterior walls, longest first."""
+    ent_w = ent_span[1] - ent_span[0]
+    windows: list[tuple[_Seg, int, int, Rect | None]] = []
     bays: list[Rect] = []
     for s in sorted((s for s in segs if s.other is None), key=lambda s: -(s.b - s.a)):
         kind = kinds[s.room]
-        if rng.random() > window_p[kind]:
+        if rng.random() > WINDOW_P[kind]:
             continue
         taken = [ent_span] if s is ent_seg else []
         room_has = [w for w in windows if w[0].room == s.room]
         if len(room_has) >= (2 if kind in ("living", "balcony") else 1):
             continue
         room_len = s.b - s.a - 2 * int(OPENING_MARGIN_M * 100) - (ent_w + 20 if taken else 0)
-        w = min(room_len, _snap(rng.uniform(*window_w[kind]) * 100))
+        w = min(room_len, _snap(rng.uniform(*WINDOW_WIDTH_M[kind]) * 100))
         if w < MIN_WINDOW_M * 100:
             continue
         span = _place_opening(s, w, rng, taken)
         if span is None:
             continue
-        bay: Rect | None = None
+        bay = None
         if kind == "bedroom" and rng.random() < 0.35 and w >= 140:
-            depth = _snap(rng.uniform(0.5, 0.7) * 100)
-            p, q = s.pos, s.pos + s.normal * (depth + 12)
-            lo, hi = min(p, q), max(p, q)
-            r = (
-                (lo, span[0] - 15, hi, span[1] + 15)
-                if s.vertical
-                else (span[0] - 15, lo, span[1] + 15, hi)
-            )
-            if not _overlaps(r, rects) and not _overlaps(r, bays, gap=30):
-                bay = r
-                bays.append(r)
+            bay = _bay_window(s, span, rng, rects, bays)
         windows.append((s, span[0], span[1], bay))
-    return _Layout(labels, rects, segs, thickness, doors, (ent_seg, *ent_span), windows)
+    return windows
+
+
+def _bay_window(
+    s: _Seg, span: tuple[int, int], rng: np.random.Generator, rects: list[Rect], bays: list[Rect]
+) -> Rect | None:
+    """The box of a bay window beyond ``span`` of ``s``, or None where it would touch
+    a room or another bay (kept bays are appended to ``bays``)."""
+    depth = _snap(rng.uniform(0.5, 0.7) * 100)
+    p, q = s.pos, s.pos + s.normal * (depth + 12)
+    lo, hi = min(p, q), max(p, q)
+    r = (lo, span[0] - 15, hi, span[1] + 15) if s.vertical else (span[0] - 15, lo, span[1] + 15, hi)
+    if _overlaps(r, rects) or _overlaps(r, bays, gap=30):
+        return None
+    bays.append(r)
+    return r
 
 
 # ----------------------------------------------------------------------------
@@ -855,31 +918,59 @@ def _draw_door(
 
 
 def _render(lay: _Layout, rng: np.random.Generator, size_px: int) -> GeneratedPlan:
-    # Extent of everything drawn (rooms and bay windows), scale, origin.
+    """Draw the layout; raises `_Reject` when it cannot fit the canvas at a usual scale."""
     bay_rects = [(s, bay) for s, _, _, bay in lay.windows if bay is not None]
-    allr = lay.rects + [r for _, r in bay_rects]
-    ex0, ey0 = min(r[0] for r in allr), min(r[1] for r in allr)
-    ex1, ey1 = max(r[2] for r in allr), max(r[3] for r in allr)
-    extent_m = max(ex1 - ex0, ey1 - ey0) / 100 + EXTERIOR_WALL_M
-    hi_scale = min(PX_PER_M_RANGE[1], MAX_EXTENT_PX * size_px / 800 / extent_m)
-    if hi_scale < PX_PER_M_RANGE[0] * size_px / 800:
-        raise _Reject
-    # Aim at the drawing filling ~62-74% of the canvas, within the scale range.
-    target = rng.uniform(*FILL_FRACTION) * size_px / extent_m
-    scale = float(np.clip(target, PX_PER_M_RANGE[0] * size_px / 800, hi_scale))
-    ox = size_px / 2 - (ex0 + ex1) / 2 * scale / 100
-    oy = size_px / 2 - (ey0 + ey1) / 2 * scale / 100
-    px = _Px(scale, round(ox), round(oy))
-
+    extent = _extent(lay.rects + [r for _, r in bay_rects])
+    px = _fit(extent, rng, size_px)
     img = Image.new("RGB", (size_px, size_px), WHITE)
     draw = ImageDraw.Draw(img)
     kinds = [_kind(lab) for lab in lay.labels]
     boxes = [(px.x(r[0]), px.y(r[1]), px.x(r[2]), px.y(r[3])) for r in lay.rects]
     for box, kind in zip(boxes, kinds):
-        _fill_room(draw, box, kind, scale, rng)
+        _fill_room(draw, box, kind, px.s, rng)
+    wall, free, doors, entrance = _walls_and_openings(lay, px, boxes, (size_px, size_px))
+    grey = int(rng.integers(WALL_GREY_RANGE[0], WALL_GREY_RANGE[1] + 1))
+    arr = np.asarray(img).copy()
+    arr[wall] = (grey, grey + 1, grey + 3)
+    img = Image.fromarray(arr)
+    draw = ImageDraw.Draw(img)
+    _draw_windows(draw, lay, px, rng)
+    _draw_bays(draw, px, bay_rects)
+    _draw_doors(draw, lay, px, kinds, doors, entrance, rng)
+    rooms = _label_rooms(draw, lay, px, boxes, kinds)
+    _dimensions(draw, lay, px, extent, bay_rects)
+    return GeneratedPlan(img, free, px.s, tuple(rooms), tuple(doors), entrance)
 
-    # Walls as a mask (exact ground truth), then openings cut out of it.
-    shape = (size_px, size_px)
+
+def _extent(rects: list[Rect]) -> Rect:
+    """The bounding box (cm) of everything drawn."""
+    return (
+        min(r[0] for r in rects),
+        min(r[1] for r in rects),
+        max(r[2] for r in rects),
+        max(r[3] for r in rects),
+    )
+
+
+def _fit(extent: Rect, rng: np.random.Generator, size_px: int) -> _Px:
+    """A scale in the usual range at which the drawing fills most of the canvas, centred."""
+    ex0, ey0, ex1, ey1 = extent
+    extent_m = max(ex1 - ex0, ey1 - ey0) / 100 + EXTERIOR_WALL_M
+    hi_scale = min(PX_PER_M_RANGE[1], MAX_EXTENT_PX * size_px / 800 / extent_m)
+    if hi_scale < PX_PER_M_RANGE[0] * size_px / 800:
+        raise _Reject
+    target = rng.uniform(*FILL_FRACTION) * size_px / extent_m
+    scale = float(np.clip(target, PX_PER_M_RANGE[0] * size_px / 800, hi_scale))
+    ox = size_px / 2 - (ex0 + ex1) / 2 * scale / 100
+    oy = size_px / 2 - (ey0 + ey1) / 2 * scale / 100
+    return _Px(scale, round(ox), round(oy))
+
+
+def _walls_and_openings(
+    lay: _Layout, px: _Px, boxes: list[tuple[int, int, int, int]], shape: tuple[int, int]
+) -> tuple[np.ndarray, np.ndarray, list[Door], Door]:
+    """The wall mask with the openings cut out, the exact free mask, the doors and the
+    entrance. The entrance is neither wall nor floor: it leads outside."""
     wall = np.zeros(shape, bool)
     for s in lay.segs:
         c0, r0, c1, r1 = _band(px, s, _seg_thickness(lay, s), s.a, s.b, extend=True)
@@ -887,34 +978,33 @@ def _render(lay: _Layout, rng: np.random.Generator, size_px: int) -> GeneratedPl
     inside = np.zeros(shape, bool)
     for c0, r0, c1, r1 in boxes:
         inside[r0:r1, c0:c1] = True
-
     door_cuts = np.zeros(shape, bool)
-    doors: list[Door] = []
-    door_draws = []
+    doors = []
     for a, b, s, d0, d1, sliding in lay.doors:
-        th = lay.thickness[(a, b)]
-        c0, r0, c1, r1 = _band(px, s, th, d0, d1, extend=False)
+        c0, r0, c1, r1 = _band(px, s, lay.thickness[(a, b)], d0, d1, extend=False)
         door_cuts[r0:r1, c0:c1] = True
-        width_px = (r1 - r0) if s.vertical else (c1 - c0)
-        doors.append(Door((a, b), (c0, r0, c1, r1), width_px, sliding))
-        door_draws.append((a, b, s, d0, d1, sliding, th, (c0, r0, c1, r1)))
+        doors.append(Door((a, b), (c0, r0, c1, r1), _width_px(s, (c0, r0, c1, r1)), sliding))
     ent_seg, e0, e1 = lay.entrance
     ent_rect = _band(px, ent_seg, EXTERIOR_WALL_M, e0, e1, extend=False)
-    ent_w = (ent_rect[3] - ent_rect[1]) if ent_seg.vertical else (ent_rect[2] - ent_rect[0])
-    entrance = Door((ent_seg.room,), ent_rect, ent_w)
+    entrance = Door((ent_seg.room,), ent_rect, _width_px(ent_seg, ent_rect))
     wall &= ~door_cuts
     ec0, er0, ec1, er1 = ent_rect
     wall[er0:er1, ec0:ec1] = False
     free = (inside & ~wall) | door_cuts
     free[er0:er1, ec0:ec1] = False
+    return wall, free, doors, entrance
 
-    grey = int(rng.integers(WALL_GREY_RANGE[0], WALL_GREY_RANGE[1] + 1))
-    arr = np.asarray(img).copy()
-    arr[wall] = (grey, grey + 1, grey + 3)
-    img = Image.fromarray(arr)
-    draw = ImageDraw.Draw(img)
 
-    # Windows: white strips with thin parallel lines; bay windows beyond.
+def _width_px(seg: _Seg, rect: tuple[int, int, int, int]) -> int:
+    """Clear width of an opening cut through ``seg``: its extent along the wall."""
+    c0, r0, c1, r1 = rect
+    return (r1 - r0) if seg.vertical else (c1 - c0)
+
+
+def _draw_windows(
+    draw: ImageDraw.ImageDraw, lay: _Layout, px: _Px, rng: np.random.Generator
+) -> None:
+    """Windows: white strips in the wall with one or two thin parallel lines."""
     for s, a, b, _bay in lay.windows:
         c0, r0, c1, r1 = _band(px, s, _seg_thickness(lay, s), a, b, extend=False)
         draw.rectangle((c0, r0, c1 - 1, r1 - 1), fill=WHITE, outline=WINDOW_LINE)
@@ -926,6 +1016,10 @@ def _render(lay: _Layout, rng: np.random.Generator, size_px: int) -> GeneratedPl
             else:
                 y = r0 + round((r1 - r0) * k / (n_lines + 1))
                 draw.line((c0, y, c1 - 1, y), fill=WINDOW_LINE)
+
+
+def _draw_bays(draw: ImageDraw.ImageDraw, px: _Px, bay_rects: list[tuple[_Seg, Rect]]) -> None:
+    """Bay windows: a light box with a seat beyond the outer wall face."""
     for s, r in bay_rects:
         bx0, by0, bx1, by1 = px.x(r[0]), px.y(r[1]), px.x(r[2]), px.y(r[3])
         t = px.t(EXTERIOR_WALL_M)
@@ -940,29 +1034,31 @@ def _render(lay: _Layout, rng: np.random.Generator, size_px: int) -> GeneratedPl
         else:
             by1 -= t - t // 2
         draw.rectangle((bx0, by0, bx1 - 1, by1 - 1), fill=WHITE, outline=BAY_OUTLINE, width=2)
-        inset = max(3, int(0.08 * scale))
+        inset = max(3, int(0.08 * px.s))
         draw.rectangle(
             (bx0 + inset, by0 + inset, bx1 - 1 - inset, by1 - 1 - inset),
             fill=BAY_SEAT,
             outline=BAY_OUTLINE,
         )
 
-    # Door openings: light threshold, leaf and swing (or sliding panels).
+
+def _draw_doors(
+    draw: ImageDraw.ImageDraw,
+    lay: _Layout,
+    px: _Px,
+    kinds: list[str],
+    doors: list[Door],
+    entrance: Door,
+    rng: np.random.Generator,
+) -> None:
+    """Door openings: a light threshold, then a leaf and swing, or sliding panels."""
+    # A door swings into the more private room of the two.
     rank = {"balcony": 0, "living": 1, "corridor": 1, "kitchen": 2, "bedroom": 2, "bath": 3}
-    for a, b, s, d0, d1, sliding, th, (c0, r0, c1, r1) in door_draws:
+    for (a, b, s, d0, d1, sliding), door in zip(lay.doors, doors):
+        c0, r0, c1, r1 = door.rect
         draw.rectangle((c0, r0, c1 - 1, r1 - 1), fill=WHITE, outline=THRESHOLD_LINE)
         if sliding:
-            for k in (1, 2):
-                if s.vertical:
-                    x = c0 + round((c1 - c0) * k / 3)
-                    draw.line((x, r0, x, r0 + (r1 - r0) * 2 // 3), fill=WINDOW_LINE, width=1)
-                else:
-                    y = r0 + round((r1 - r0) * k / 3)
-                    draw.line(
-                        (c0 + (c1 - c0) // 3 * (k - 1), y, c0 + (c1 - c0) // 3 * (k + 1), y),
-                        fill=WINDOW_LINE,
-                        width=1,
-                    )
+            _draw_sliding_panels(draw, s, door.rect)
             continue
         if {kinds[a], kinds[b]} == {"living", "corridor"} and rng.random() < 0.6:
             continue  # an open passage without a leaf
@@ -973,13 +1069,41 @@ def _render(lay: _Layout, rng: np.random.Generator, size_px: int) -> GeneratedPl
             else b
         )
         into = s.normal if target == s.other else -s.normal
-        _draw_door(draw, px, s, d0, d1, th, into, bool(rng.random() < 0.5))
+        _draw_door(draw, px, s, d0, d1, lay.thickness[(a, b)], into, bool(rng.random() < 0.5))
+    ec0, er0, ec1, er1 = entrance.rect
     draw.rectangle((ec0, er0, ec1 - 1, er1 - 1), fill=WHITE, outline=THRESHOLD_LINE)
+    ent_seg, e0, e1 = lay.entrance
     _draw_door(
         draw, px, ent_seg, e0, e1, EXTERIOR_WALL_M, -ent_seg.normal, bool(rng.random() < 0.5)
     )
 
-    # Room names and areas.
+
+def _draw_sliding_panels(
+    draw: ImageDraw.ImageDraw, s: _Seg, rect: tuple[int, int, int, int]
+) -> None:
+    """Two overlapping panel lines across a sliding door's opening."""
+    c0, r0, c1, r1 = rect
+    for k in (1, 2):
+        if s.vertical:
+            x = c0 + round((c1 - c0) * k / 3)
+            draw.line((x, r0, x, r0 + (r1 - r0) * 2 // 3), fill=WINDOW_LINE, width=1)
+        else:
+            y = r0 + round((r1 - r0) * k / 3)
+            draw.line(
+                (c0 + (c1 - c0) // 3 * (k - 1), y, c0 + (c1 - c0) // 3 * (k + 1), y),
+                fill=WINDOW_LINE,
+                width=1,
+            )
+
+
+def _label_rooms(
+    draw: ImageDraw.ImageDraw,
+    lay: _Layout,
+    px: _Px,
+    boxes: list[tuple[int, int, int, int]],
+    kinds: list[str],
+) -> list[Room]:
+    """Each room's name (the longest that fits) and area; returns the rooms."""
     names, seen_bed = [], 0
     for lab in lay.labels:
         if lab == "bedroom":
@@ -1001,9 +1125,7 @@ def _render(lay: _Layout, rng: np.random.Generator, size_px: int) -> GeneratedPl
         if name:
             _text_centre(draw, (cx, cy - 8), name, label_font, TEXT)
         _area_text(draw, (cx, cy + 8), area)
-
-    _dimensions(draw, lay, px, (ex0, ey0, ex1, ey1), bay_rects)
-    return GeneratedPlan(img, free, scale, tuple(rooms), tuple(doors), entrance)
+    return rooms
 
 
 def _dimensions(

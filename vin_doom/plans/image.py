@@ -30,16 +30,17 @@ This module imports neither vizdoom nor omgifol nor gymnasium nor torch.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 from scipy import ndimage as ndi
-from skimage.morphology import disk, skeletonize
+from skimage.morphology import disk, isotropic_opening, remove_small_objects, skeletonize
 
 from vin_doom.plans.plan import DEFAULT_UNITS_PER_M, PlanError, PlanMask
 
-#: Largest image we decode (pixels); a 40 MP plan already needs ~1 GB of masks.
+#: Largest image we decode (pixels): the converter keeps several full-size masks at once.
 MAX_PIXELS = 40_000_000
 #: Drawn wall thickness in metres assumed when the scale comes from the walls.
 DEFAULT_WALL_THICKNESS_M = 0.24
@@ -98,10 +99,9 @@ OUTSIDE_MARGIN_WALLS = 0.5
 def _open(mask: np.ndarray, diameter: float) -> np.ndarray:
     """Opening by a disk: removes strokes narrower than ``diameter`` px.
 
-    Small disks use plain binary morphology; large ones are built from two
-    Euclidean distance transforms, whose cost does not grow with the disk (a
-    40 px structuring element takes ~0.6 s with binary_opening, ~0.06 s here).
-    Pixels beyond the border count as set, so shapes touching it survive.
+    Small disks use plain binary morphology; large ones the distance-transform
+    opening, whose cost does not grow with the disk. Pixels beyond the border
+    count as set, so shapes touching it survive.
     """
     radius = (diameter - 1) / 2.0
     if radius <= 0:
@@ -112,8 +112,7 @@ def _open(mask: np.ndarray, diameter: float) -> np.ndarray:
         # Round down: a too-large disk would erase thin partition walls.
         opened = ndi.binary_opening(padded, structure=disk(max(1, int(radius))))
     else:
-        core = ndi.distance_transform_edt(padded) > radius
-        opened = ndi.distance_transform_edt(~core) <= radius
+        opened = isotropic_opening(padded, radius)
     return opened[pad:-pad, pad:-pad] & mask
 
 
@@ -170,14 +169,8 @@ def _wall_thickness_px(wall: np.ndarray) -> float | None:
 
 
 def _remove_specks(mask: np.ndarray, min_area: float) -> np.ndarray:
-    """Drop connected components smaller than ``min_area`` pixels."""
-    labels, n = ndi.label(mask, structure=np.ones((3, 3), bool))
-    if n == 0:
-        return mask
-    sizes = np.bincount(labels.ravel())
-    keep = sizes >= min_area
-    keep[0] = False
-    return keep[labels]
+    """Drop 8-connected components smaller than ``min_area`` pixels."""
+    return remove_small_objects(mask, max_size=math.ceil(min_area) - 1, connectivity=2)
 
 
 def _outside(paper: np.ndarray, wall: np.ndarray, stroke: float, wall_px: float) -> np.ndarray:
@@ -221,6 +214,26 @@ def image_to_mask(
     ``px_per_m`` None means: estimate it as measured wall thickness (px) over
     ``wall_thickness_m``. Raises `PlanError` when no apartment can be found.
     """
+    rgb = _checked_image(rgb, units_per_m=units_per_m, px_per_m=px_per_m)
+    goal = _goal_blob(rgb)
+    wall_ink, paper, inner = _ink_and_paper(rgb, goal)
+    wall_px, px_per_m, scale_note = _scale(
+        _measured_wall_px(wall_ink), min(rgb.shape[:2]), px_per_m, wall_thickness_m
+    )
+    free = _free_floor(wall_ink, paper, inner, wall_px, px_per_m, goal)
+    goal_px, warnings = _goal_centre(goal, free)
+    return PlanMask(
+        free=free,
+        units_per_px=units_per_m / px_per_m,
+        px_per_m=float(px_per_m),
+        goal_px=goal_px,
+        warnings=warnings,
+        scale_note=scale_note,
+    )
+
+
+def _checked_image(rgb: np.ndarray, *, units_per_m: float, px_per_m: float | None) -> np.ndarray:
+    """The image as an array, or a `PlanError` for a bad image or scale."""
     rgb = np.asarray(rgb)
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
         raise PlanError(f"expected an (H, W, 3) uint8 image, got {rgb.dtype} {rgb.shape}")
@@ -231,89 +244,114 @@ def image_to_mask(
         raise PlanError(f"px_per_m must be positive, got {px_per_m}")
     if not units_per_m > 0:
         raise PlanError(f"units_per_m must be positive, got {units_per_m}")
-    warnings: list[str] = []
-    scale_note = "given"
+    return rgb
 
-    goal = _goal_blob(rgb)
+
+def _ink_and_paper(
+    rgb: np.ndarray, goal: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray, tuple[slice, slice]]:
+    """Wall-ink and paper masks padded with paper, and the slices of the image in them.
+
+    The goal marker and its anti-aliased rim are neither wall nor paper.
+    """
+    height, width = rgb.shape[:2]
     wall_ink, paper = _classify(rgb)
     if goal is not None:
         near_goal = ndi.binary_dilation(goal, iterations=2)
         wall_ink &= ~near_goal
         paper &= ~near_goal
-
     # Pad with paper so plans that touch the border still have an outside.
     pad = max(8, min(height, width) // 50)
     wall_ink = np.pad(wall_ink, pad, constant_values=False)
     paper = np.pad(paper, pad, constant_values=True)
     inner = (slice(pad, pad + height), slice(pad, pad + width))
-
     if wall_ink[inner].all():
         raise PlanError("the image is all wall: no floor to walk on")
     if not wall_ink.any():
         raise PlanError("no walls found (expected dark-grey wall lines on a light plan)")
+    return wall_ink, paper, inner
 
-    # Wall thickness: remove text-sized strokes, then measure what is left.
-    first = _open(wall_ink, FIRST_PASS_STROKE_PX)
-    wall_px = _wall_thickness_px(first)
+
+def _measured_wall_px(wall_ink: np.ndarray) -> float:
+    """Wall thickness once text-sized strokes are gone (or of all ink, if nothing is left)."""
+    wall_px = _wall_thickness_px(_open(wall_ink, FIRST_PASS_STROKE_PX))
     if wall_px is None:
         wall_px = _wall_thickness_px(wall_ink)
     if wall_px is None:
         raise PlanError("no walls found (only thin lines or text)")
-    max_wall_px = MAX_WALL_FRACTION * min(height, width)
-    if px_per_m is None:
-        if wall_px < MIN_WALL_PX or wall_px > max_wall_px:
-            raise PlanError(
-                f"cannot estimate the scale: measured wall thickness {wall_px:.1f} px is "
-                f"implausible (expected {MIN_WALL_PX:g}-{max_wall_px:.0f} px); pass px_per_m"
-            )
-        px_per_m = wall_px / wall_thickness_m
-        if not MIN_PX_PER_M <= px_per_m <= MAX_PX_PER_M:
-            raise PlanError(
-                f"cannot estimate the scale: {px_per_m:.1f} px/m from the walls is outside "
-                f"{MIN_PX_PER_M:g}-{MAX_PX_PER_M:g}; pass px_per_m"
-            )
-        scale_note = f"estimated from {wall_px:.1f} px walls taken as {wall_thickness_m:g} m thick"
-    elif not MIN_WALL_PX <= wall_px <= max_wall_px:
-        # Trust the given scale for the morphology sizes too.
-        wall_px = max(MIN_WALL_PX, min(max_wall_px, wall_thickness_m * px_per_m))
+    return wall_px
 
+
+def _scale(
+    wall_px: float, short_side: int, px_per_m: float | None, wall_thickness_m: float
+) -> tuple[float, float, str]:
+    """(wall thickness that sizes the morphology, px per metre, how the scale was found).
+
+    Without a given scale the measured walls set it, and must be plausible walls.
+    """
+    max_wall_px = MAX_WALL_FRACTION * short_side
+    if px_per_m is not None:
+        if not MIN_WALL_PX <= wall_px <= max_wall_px:
+            # Trust the given scale for the morphology sizes too.
+            wall_px = max(MIN_WALL_PX, min(max_wall_px, wall_thickness_m * px_per_m))
+        return wall_px, px_per_m, "given"
+    if wall_px < MIN_WALL_PX or wall_px > max_wall_px:
+        raise PlanError(
+            f"cannot estimate the scale: measured wall thickness {wall_px:.1f} px is "
+            f"implausible (expected {MIN_WALL_PX:g}-{max_wall_px:.0f} px); pass px_per_m"
+        )
+    px_per_m = wall_px / wall_thickness_m
+    if not MIN_PX_PER_M <= px_per_m <= MAX_PX_PER_M:
+        raise PlanError(
+            f"cannot estimate the scale: {px_per_m:.1f} px/m from the walls is outside "
+            f"{MIN_PX_PER_M:g}-{MAX_PX_PER_M:g}; pass px_per_m"
+        )
+    return (
+        wall_px,
+        px_per_m,
+        f"estimated from {wall_px:.1f} px walls taken as {wall_thickness_m:g} m thick",
+    )
+
+
+def _free_floor(
+    wall_ink: np.ndarray,
+    paper: np.ndarray,
+    inner: tuple[slice, slice],
+    wall_px: float,
+    px_per_m: float,
+    goal: np.ndarray | None,
+) -> np.ndarray:
+    """Steps 2, 4 and 5 of the module docstring: the free pixels of the image."""
     # Clean walls: strokes under a third of a wall (text, arcs) and specks are not walls.
     stroke = max(MIN_STROKE_PX, STROKE_FRACTION * wall_px)
-    wall = _open(wall_ink, stroke)
-    wall = _remove_specks(wall, MIN_WALL_AREA_WALLS2 * wall_px**2)
-
+    wall = _remove_specks(_open(wall_ink, stroke), MIN_WALL_AREA_WALLS2 * wall_px**2)
     outside = _outside(paper, wall, stroke, wall_px)
-
-    margin = OUTSIDE_MARGIN_WALLS * wall_px
-    far_from_outside = ndi.distance_transform_edt(~outside) > margin
+    far_from_outside = ndi.distance_transform_edt(~outside) > OUTSIDE_MARGIN_WALLS * wall_px
     free = (far_from_outside & ~wall)[inner]
     # Slivers of page the flood did not reach (beside wall corners, between lines)
     # are far smaller than any room.
     free = _remove_specks(free, (MIN_ROOM_SIDE_M * px_per_m) ** 2)
     if goal is not None:
         free |= goal & far_from_outside[inner]
-
     if not free.any():
         if (~outside[inner] & ~wall[inner]).any():
             raise PlanError("no enclosed space: every room touches the outside")
         raise PlanError("no navigable floor: nothing enclosed by walls")
+    return free
 
-    goal_px: tuple[float, float] | None = None
-    if goal is not None:
-        rows, cols = np.nonzero(goal)
-        goal_px = (float(rows.mean()), float(cols.mean()))
-        if not free[round(goal_px[0]), round(goal_px[1])]:
-            warnings.append(
-                f"goal marker at row {goal_px[0]:.0f}, col {goal_px[1]:.0f} is not on free floor"
-            )
 
-    return PlanMask(
-        free=free,
-        units_per_px=units_per_m / px_per_m,
-        px_per_m=float(px_per_m),
-        goal_px=goal_px,
-        warnings=tuple(warnings),
-        scale_note=scale_note,
+def _goal_centre(
+    goal: np.ndarray | None, free: np.ndarray
+) -> tuple[tuple[float, float] | None, tuple[str, ...]]:
+    """(row, col) of the goal marker's centre, and a warning if it is not on free floor."""
+    if goal is None:
+        return None, ()
+    rows, cols = np.nonzero(goal)
+    goal_px = (float(rows.mean()), float(cols.mean()))
+    if free[round(goal_px[0]), round(goal_px[1])]:
+        return goal_px, ()
+    return goal_px, (
+        f"goal marker at row {goal_px[0]:.0f}, col {goal_px[1]:.0f} is not on free floor",
     )
 
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -507,7 +507,7 @@ def _local_defects(loops: Sequence[np.ndarray]) -> tuple[dict[int, str], list[in
     prv = np.arange(-1, len(pts) - 1)
     prv[offset] = offset + size - 1
 
-    def report(rows: np.ndarray, describe) -> None:
+    def report(rows: np.ndarray, describe: Callable[[int, int, Point], str]) -> None:
         for r in rows.tolist():
             k = int(owner[r])
             if k not in found:

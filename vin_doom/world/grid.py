@@ -147,15 +147,11 @@ def resample(free: np.ndarray, px_per_cell: float) -> np.ndarray:
 
 
 def fill_specks(free: np.ndarray, max_cells: int = MAX_SPECK_CELLS) -> np.ndarray:
-    """Turn small wall islands that touch no other wall into floor."""
-    walls, count = ndimage.label(np.pad(~free, 1))
-    if count == 0:
-        return free.copy()
-    sizes = np.bincount(walls.ravel())
-    speck = sizes <= max_cells
-    speck[0] = False
-    speck[walls[0, 0]] = False  # the wall around the map is never a speck
-    return free | speck[walls[1:-1, 1:-1]]
+    """Turn small (4-connected) wall islands that touch no other wall into floor."""
+    # Imported here: the envs import this module but only the build fills specks.
+    from skimage.morphology import remove_small_holes
+
+    return remove_small_holes(free, max_size=max_cells)
 
 
 def largest_component(free: np.ndarray) -> tuple[np.ndarray, list[int]]:
