@@ -21,12 +21,13 @@ episode / reset) inside the timed loop:
   gym N       the same envs in gymnasium's `AsyncVectorEnv` (the baseline
               `VinVectorEnv` replaced); vector rates are env steps/s summed
               over envs (N env steps per vector step)
-  spin N      no env: N worker processes (pinned as vec N), each a fixed ~0.3 ms
-              of pure Python per step, over pipes. ``spin 2 / spin 1`` gauges
-              what two CPU-bound processes got during the run: near 2 only
-              when two cores were free (other load, or a host that does not
-              give two full cores, brings it down), a better gauge than the
-              load average of how far ``vec 2 / vec 1`` could go
+  spin N      no env: N worker processes (pinned as vec N), each a fixed loop
+              of pure Python per step (about a training env step's CPU), over
+              pipes. ``spin 2 / spin 1`` gauges what two CPU-bound processes
+              got during the run: near 2 only when two cores were free (other
+              load, or a host that does not give two full cores, brings it
+              down), a better gauge than the load average of how far
+              ``vec 2 / vec 1`` could go
 
 All runners exist at once and take turns, ``--chunk`` steps each (vector
 steps for vector runners), until each has done ``--steps``: load from other
@@ -51,18 +52,21 @@ from collections.abc import Callable
 
 import numpy as np
 import vizdoom as vzd
+from gymnasium import Env
 from gymnasium.vector import AsyncVectorEnv, VectorEnv
 
 from vin_doom.doom.engine import Engine
-from vin_doom.envs.env import RESOLUTIONS, VinEnv
+from vin_doom.doom.scenario import EPISODE_TIMEOUT_TICS
+from vin_doom.envs.env import VinEnv, screen_resolution
 from vin_doom.envs.scene import load_scene
 from vin_doom.envs.vector import VinVectorEnv, make_env_fns
 from vin_doom.envs.wrappers import make_training_env
+from vin_doom.plans.sets import DEFAULT_SCENE
 
 FRAME_SKIP = 4
 RESOLUTION = (160, 120)
 WARMUP = 200
-SPIN = 10_000  # loop iterations of a ``spin`` step: ~0.3 ms, about a training env step
+SPIN = 10_000  # loop iterations of a ``spin`` step: about a training env step's CPU
 
 
 def cpu_seconds() -> float:
@@ -98,7 +102,9 @@ def _children(pid: int) -> list[int]:
 class Runner:
     """Something that steps: ``step(i)`` does env step ``i``; ``envs`` env steps each."""
 
-    def __init__(self, step: Callable[[int], None], close: Callable[[], None], envs: int = 1):
+    def __init__(
+        self, step: Callable[[int], None], close: Callable[[], None], envs: int = 1
+    ) -> None:
         self.step, self.close, self.envs = step, close, envs
         self.steps = 0
         self.rates: list[float] = []  # env steps/s of each timed chunk
@@ -127,7 +133,7 @@ class Runner:
 
 def raw_runner(scene: str, *, depth: bool = True, labels: bool = True) -> Runner:
     def configure(game: vzd.DoomGame) -> None:
-        game.set_screen_resolution(RESOLUTIONS[RESOLUTION])
+        game.set_screen_resolution(screen_resolution(RESOLUTION))
         game.set_screen_format(vzd.ScreenFormat.RGB24)
         game.set_depth_buffer_enabled(depth)
         game.set_labels_buffer_enabled(labels)
@@ -135,7 +141,7 @@ def raw_runner(scene: str, *, depth: bool = True, labels: bool = True) -> Runner
         game.set_available_game_variables(
             [vzd.GameVariable.POSITION_X, vzd.GameVariable.POSITION_Y, vzd.GameVariable.ANGLE]
         )
-        game.set_episode_timeout(2100)  # the env's 525 steps x 4 tics
+        game.set_episode_timeout(EPISODE_TIMEOUT_TICS)  # as the env truncates
 
     engine = Engine(load_scene(scene).config, configure=configure, seed=0)
     game = engine.game
@@ -154,7 +160,7 @@ def raw_runner(scene: str, *, depth: bool = True, labels: bool = True) -> Runner
     return Runner(step, engine.close)
 
 
-def env_runner(env) -> Runner:
+def env_runner(env: Env) -> Runner:
     env.reset(seed=0)
 
     def step(action: int) -> None:
@@ -235,7 +241,7 @@ def ratio(runners: dict[str, Runner], a: str, b: str) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scene", default="1bed")
+    parser.add_argument("--scene", default=DEFAULT_SCENE)
     parser.add_argument("--steps", type=int, default=4000, help="timed steps per runner")
     parser.add_argument("--chunk", type=int, default=250, help="steps per turn")
     parser.add_argument("--context", default="forkserver", help="start method of vector workers")

@@ -53,7 +53,7 @@ def test_crash_mid_episode_is_a_clear_error_and_reset_restarts(in_tmp_cwd):
     try:
         env.reset(seed=0)
         env.step(0)
-        pid = env._engine.pid
+        pid = env.engine.pid
         os.kill(pid, signal.SIGKILL)
         assert gone(pid)
         with pytest.raises(EngineCrashedError, match=f"pid {pid}"):
@@ -61,11 +61,11 @@ def test_crash_mid_episode_is_a_clear_error_and_reset_restarts(in_tmp_cwd):
         with pytest.raises(RuntimeError, match="reset"):
             env.step(0)
         env.reset(seed=1)
-        assert env._engine.pid != pid and env._engine.alive()
+        assert env.engine.pid != pid and env.engine.alive()
         env.step(1)
         # Killed between episodes: reset notices and starts a new engine.
-        os.kill(env._engine.pid, signal.SIGKILL)
-        assert gone(env._engine.pid)
+        os.kill(env.engine.pid, signal.SIGKILL)
+        assert gone(env.engine.pid)
         env.reset(seed=2)
         env.step(2)
     finally:

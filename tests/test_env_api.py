@@ -109,7 +109,7 @@ def test_make_every_id(env_id, in_tmp_cwd):
         assert not any(isinstance(w, gym.wrappers.TimeLimit) for w in wrappers_of(env))
     finally:
         env.close()
-    assert env.unwrapped._engine is None
+    assert env.unwrapped.engine is None
 
 
 def wrappers_of(env):

@@ -13,7 +13,6 @@ from vin_doom.envs.env import GOAL_THING, VinEnv
 from vin_doom.world.oracle import GeodesicOracle
 from vin_doom.world.placement import GOAL_RADIUS
 
-pytestmark = pytest.mark.engine
 WADS = REPO / "wads"
 
 
@@ -32,6 +31,7 @@ def test_unknown_task_is_rejected():
         VinEnv("1bed", task="mine", wads_dir=WADS)
 
 
+@pytest.mark.engine
 def test_paper_task_ends_on_arrival_with_spl(in_tmp_cwd):
     env = VinEnv("1bed", wads_dir=WADS, observations=("pose",))
     try:
@@ -46,21 +46,22 @@ def test_paper_task_ends_on_arrival_with_spl(in_tmp_cwd):
         env.close()
 
 
+@pytest.mark.engine
 def test_authors_task_random_goal_arrivals_and_teleports(in_tmp_cwd):
     env = VinEnv("2bed", task="authors", wads_dir=WADS, max_episode_steps=300)
     try:
         goals = set()
         for seed in (0, 1):
             obs, info = env.reset(seed=seed)
-            goal = env._goal
+            goal = env.episode.goal
             goals.add((round(goal[0]), round(goal[1])))
             # Exactly one pillar, where the env says the goal is; none from the scene's WAD.
-            state = env._engine.game.get_state()
+            state = env.engine.game.get_state()
             pillars = [o for o in state.objects if o.name == GOAL_THING]
             assert len(pillars) == 1
             assert math.dist((pillars[0].position_x, pillars[0].position_y), goal) < 1
         assert len(goals) == 2, "the goal moves between episodes"
-        oracle = GeodesicOracle(env._grid, env._goal)
+        oracle = GeodesicOracle(env.scene.info.grid, env.episode.goal)
         results = list(drive(env, obs, oracle, 300))
         poses = [obs["pose"][:2]] + [step[0]["pose"][:2] for step in results]
         rewards = [step[1] for step in results]

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import itertools
 import math
@@ -18,10 +19,12 @@ from vin_doom.build.preview import TITLE_HEIGHT, TOP_VIEW_SIDE, top_view
 from vin_doom.doom.scenario import read_scene_info
 from vin_doom.envs import render
 from vin_doom.envs.env import VinEnv
+from vin_doom.envs.episode import Episode
 from vin_doom.envs.play import OracleAgent, RandomAgent, record_episodes, save_animation
-from vin_doom.envs.render import VIEW_SIZE, render_frame, scene_map
-from vin_doom.world.topdown import PATH, PLAYER
+from vin_doom.envs.render import VIEW_SIZE, EpisodeRenderer, render_frame, scene_map
 from vin_doom.world.geometry import wall_loops
+from vin_doom.world.placement import START_CLEARANCE
+from vin_doom.world.topdown import PATH, PLAYER
 
 WADS = Path(__file__).resolve().parents[1] / "wads"
 FRAME_SHAPE = (VIEW_SIZE[1], VIEW_SIZE[0] + VIEW_SIZE[1], 3)
@@ -32,11 +35,17 @@ def _env(**kwargs) -> VinEnv:
     return VinEnv("1bed", wads_dir=WADS, render_mode="rgb_array", **kwargs)
 
 
-def _walk(env: VinEnv, n: int = 4) -> list[tuple[float, float]]:
-    """A path of short steps (20 units) through a few start cells, set as the env's
-    episode so far, the player at its end facing north."""
+def _roomy_cells(env: VinEnv) -> np.ndarray:
+    """The (row, col) cells with room for a start, in the grid's order."""
+    return np.argwhere(env.scene.info.grid.box_clearance() >= START_CLEARANCE)
+
+
+def _walk(env: VinEnv, n: int = 4) -> Episode:
+    """The env's episode as if walked: a path of short steps (20 units) through a few
+    roomy cells, the player at its end facing north."""
     grid = env.scene.info.grid
-    cells = env._start_cells[:: len(env._start_cells) // n][:n]
+    cells = _roomy_cells(env)
+    cells = cells[:: len(cells) // n][:n]
     corners = [grid.cell_centre(int(r), int(c)) for r, c in cells]
     path = [corners[0]]
     for a, b in itertools.pairwise(corners):
@@ -44,9 +53,21 @@ def _walk(env: VinEnv, n: int = 4) -> list[tuple[float, float]]:
         path += [
             (a[0] + (b[0] - a[0]) * i / k, a[1] + (b[1] - a[1]) * i / k) for i in range(1, k + 1)
         ]
-    env._path = path
-    env._pose = np.array([*path[-1], math.radians(90)], np.float32)
-    return path
+    pose = (*path[-1], math.radians(90))
+    return dataclasses.replace(env.episode, path=tuple(path), pose=pose)
+
+
+@pytest.fixture
+def wall_loop_calls(monkeypatch) -> list[tuple]:
+    """The arguments of each wall tracing `vin_doom.envs.render` does during the test."""
+    calls: list[tuple] = []
+
+    def counting_wall_loops(*args, **kwargs):
+        calls.append(args)
+        return wall_loops(*args, **kwargs)
+
+    monkeypatch.setattr(render, "wall_loops", counting_wall_loops)
+    return calls
 
 
 def _view(seed: int = 0) -> np.ndarray:
@@ -59,9 +80,8 @@ def _colour_mask(frame: np.ndarray, colour) -> np.ndarray:
 
 def test_render_frame_shape_dtype_and_view_half():
     env = _env()
-    _walk(env)
     view = _view()
-    frame = render_frame(env, view)
+    frame = render_frame(env.scene, _walk(env), view)
     assert frame.shape == FRAME_SHAPE and frame.dtype == np.uint8
     # 160x120 is doubled with nearest neighbour into the left 320x240.
     assert np.array_equal(frame[:, : VIEW_SIZE[0]], view.repeat(2, axis=0).repeat(2, axis=1))
@@ -69,19 +89,22 @@ def test_render_frame_shape_dtype_and_view_half():
 
 def test_render_frame_is_deterministic():
     first, second = _env(), _env()
-    _walk(first), _walk(second)
-    assert np.array_equal(render_frame(first, _view()), render_frame(second, _view()))
+    assert np.array_equal(
+        render_frame(first.scene, _walk(first), _view()),
+        render_frame(second.scene, _walk(second), _view()),
+    )
 
 
 def test_path_and_player_are_drawn_where_they_are():
     env = _env()
-    path = _walk(env)
+    episode = _walk(env)
+    path = episode.path
     view = _view()
-    walked = render_frame(env, view)
-    env._path = path[:1]
-    unwalked = render_frame(env, view)
+    walked = render_frame(env.scene, episode, view)
+    episode = dataclasses.replace(episode, path=path[:1])
+    unwalked = render_frame(env.scene, episode, view)
     assert not np.array_equal(walked, unwalked)
-    topdown = scene_map(env)
+    topdown = scene_map(env.scene)
     map_half = walked[:, VIEW_SIZE[0] :]
     on_path = _colour_mask(map_half, PATH)
     assert not _colour_mask(unwalked[:, VIEW_SIZE[0] :], PATH).any()
@@ -94,24 +117,25 @@ def test_path_and_player_are_drawn_where_they_are():
     px, py = topdown.to_px(*path[-1])
     rows, cols = np.nonzero(_colour_mask(map_half, PLAYER))
     assert rows.size and py - rows.min() > 1.5 * (rows.max() - py)  # the tip is up
-    env._pose[2] = 0.0
-    rows, cols = np.nonzero(_colour_mask(render_frame(env, view)[:, VIEW_SIZE[0] :], PLAYER))
+    episode = dataclasses.replace(episode, pose=(*episode.pose[:2], 0.0))
+    east = render_frame(env.scene, episode, view)
+    rows, cols = np.nonzero(_colour_mask(east[:, VIEW_SIZE[0] :], PLAYER))
     assert cols.max() - px > 1.5 * (px - cols.min())  # the tip is to the right
 
 
 def test_a_teleport_breaks_the_path():
     env = _env()
     grid = env.scene.info.grid
-    (r0, c0), (r1, c1) = env._start_cells[0], env._start_cells[-1]
+    (r0, c0), (r1, c1) = _roomy_cells(env)[[0, -1]]
     a, b = grid.cell_centre(int(r0), int(c0)), grid.cell_centre(int(r1), int(c1))
     assert math.dist(a, b) > render.MAX_MOVE_PER_TIC * env.frame_skip
-    env._pose = None
-    env._path = [a, b]  # one step apart, farther than a player can move: a teleport
-    frame = render_frame(env, _view())
-    px, py = scene_map(env).to_px((a[0] + b[0]) / 2, (a[1] + b[1]) / 2)
+    # One step apart, farther than a player can move: a teleport.
+    episode = dataclasses.replace(env.episode, path=(a, b), pose=None)
+    frame = render_frame(env.scene, episode, _view(), frame_skip=env.frame_skip)
+    px, py = scene_map(env.scene).to_px((a[0] + b[0]) / 2, (a[1] + b[1]) / 2)
     assert not _colour_mask(frame[:, VIEW_SIZE[0] :], PATH).any()
-    env.frame_skip = 1000  # now the jump is within reach: one line
-    frame = render_frame(env, _view())
+    # Now the jump is within reach: one line.
+    frame = render_frame(env.scene, episode, _view(), frame_skip=1000)
     assert _colour_mask(frame[:, VIEW_SIZE[0] :], PATH)[
         round(py) - 1 : round(py) + 2, round(px) - 1 : round(px) + 2
     ].any()
@@ -119,36 +143,35 @@ def test_a_teleport_breaks_the_path():
 
 def test_a_new_goal_redraws_the_map_without_retracing_walls():
     env = _env()
-    first = scene_map(env)
-    env._goal = (env._goal[0] + 100.0, env._goal[1])
-    second = scene_map(env)
-    assert second is not first and second.loops is first.loops and second.goal == env._goal
+    renderer = EpisodeRenderer(env.scene)
+    first = renderer.scene_map(env.episode.goal)
+    goal = (env.episode.goal[0] + 100.0, env.episode.goal[1])
+    second = renderer.scene_map(goal)
+    assert second is not first and second.loops is first.loops and second.goal == goal
     assert not np.array_equal(np.asarray(first.image), np.asarray(second.image))
-    assert scene_map(env) is second
+    assert renderer.scene_map(goal) is second
+    assert scene_map(env.scene, goal, second) is second
 
 
-def test_static_map_is_drawn_once_per_env(monkeypatch):
-    calls = []
-
-    def counting_wall_loops(*args, **kwargs):
-        calls.append(args)
-        return wall_loops(*args, **kwargs)
-
-    monkeypatch.setattr(render, "wall_loops", counting_wall_loops)
+def test_static_map_is_drawn_once_per_env(wall_loop_calls):
+    calls = wall_loop_calls
     env = _env()
-    _walk(env)
-    for seed in range(3):
-        render_frame(env, _view(seed))
+    for _ in range(3):
+        env.render()
     assert len(calls) == 1
-    assert scene_map(env) is scene_map(env)
-    assert scene_map(_env()) is not scene_map(env)  # one per env
+    renderer = EpisodeRenderer(env.scene)
+    episode = _walk(env)
+    for seed in range(3):
+        renderer.frame(episode, _view(seed))
+    assert len(calls) == 2
+    assert renderer.scene_map() is renderer.scene_map()
+    assert EpisodeRenderer(_env().scene).scene_map() is not renderer.scene_map()  # one each
 
 
 def test_no_view_is_black_with_a_caption():
     env = _env()
-    _walk(env)
-    env._success = True
-    view_half = render_frame(env, None)[:, : VIEW_SIZE[0]]
+    episode = dataclasses.replace(_walk(env), terminated=True)
+    view_half = render_frame(env.scene, episode, None)[:, : VIEW_SIZE[0]]
     black = np.all(view_half == 0, axis=-1)
     assert 0.9 < black.mean() < 1.0  # black, but for the words "goal reached"
 
@@ -201,7 +224,8 @@ def test_save_animation_writes_an_mp4_that_reads_back(tmp_path):
 
 
 @pytest.mark.engine
-def test_record_episodes_with_any_callable_agent(in_tmp_cwd):
+def test_record_episodes_with_any_callable_agent(in_tmp_cwd, wall_loop_calls):
+    calls = wall_loop_calls
     env = VinEnv("1bed", wads_dir=WADS, render_mode="rgb_array")
     info = env.scene.info
     oracle = OracleAgent(info.grid, info.placement.goal)
@@ -213,7 +237,7 @@ def test_record_episodes_with_any_callable_agent(in_tmp_cwd):
 
     try:
         frames, stats = record_episodes(env, agent, episodes=1, seed=0)
-        assert render.scene_map(env) is getattr(env, render._CACHE_ATTRIBUTE)
+        assert len(calls) == 1, "the env draws its scene's walls once, for every frame"
         random_frames, random_stats = record_episodes(env, RandomAgent(3, seed=0), 1, seed=0)
     finally:
         env.close()
@@ -223,6 +247,7 @@ def test_record_episodes_with_any_callable_agent(in_tmp_cwd):
     assert all(f.shape == FRAME_SHAPE and f.dtype == np.uint8 for f in frames)
     assert not np.array_equal(frames[0], frames[-1])
     assert len(random_frames) == random_stats[0].steps + 1
+    assert len(calls) == 1, "and keeps its map from one recording to the next"
 
 
 def _vin(*args: str, cwd: Path) -> subprocess.CompletedProcess:

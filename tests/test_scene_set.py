@@ -70,7 +70,7 @@ def test_set_env_is_lazy_and_bounds_the_pose_by_the_largest_scene():
     env = SceneSetEnv("1bed-01,4bed-0[1-3]", wads_dir=WADS, observations=("rgb", "pose"))
     try:
         assert env.scene_names == ("1bed-01", "4bed-01", "4bed-02", "4bed-03")
-        assert all(e._engine is None for e in env._envs.values())  # no engine until reset
+        assert all(e.engine is None for e in env.open_envs.values())  # no engine until reset
         grids = [load_scene(n, wads_dir=WADS).info.grid for n in env.scene_names]
         extent = max(max(g.shape) * g.cell for g in grids)
         pose = env.observation_space["pose"]
@@ -160,18 +160,18 @@ def test_check_env_passes(make_set):
 def test_close_ends_every_engine_and_max_engines_closes_the_oldest(make_set):
     env = make_set(observations=("pose",))
     scenes_of(env, seed=0, resets=6)
-    pids = [e._engine.pid for e in env._envs.values()]
+    pids = [e.engine.pid for e in env.open_envs.values()]
     assert len(pids) == 2 and not any(gone(p, within=0.1) for p in pids)
     env.close()
     assert all(gone(p) for p in pids)
-    assert env.current_env is None and not env._envs
+    assert env.current_env is None and not env.open_envs
 
     bounded = make_set(observations=("pose",), max_engines=1)
     first = bounded.reset(seed=0)[1]["scene"]
-    first_pid = bounded.current_env._engine.pid
+    first_pid = bounded.current_env.engine.pid
     while bounded.reset()[1]["scene"] == first:
         pass
-    assert list(bounded._envs) == [bounded.current_scene] and gone(first_pid)
+    assert list(bounded.open_envs) == [bounded.current_scene] and gone(first_pid)
     bounded.close()
 
 

@@ -25,8 +25,8 @@ from vin_doom.envs.vector import RemoteTraceback, VinVectorEnv, WorkerError, mak
 STEPS = 50
 EPISODE = 10  # max_episode_steps of the engine tests: every env truncates at steps 10, 21, ...
 #: `Counter` workers fork: they test the protocol, not the start method, and a forkserver
-#: worker re-imports this module, gymnasium and vin_doom (~1 s each under load). The engine
-#: tests use the default, forkserver.
+#: worker re-imports this module, gymnasium and vin_doom, slow under load. The engine tests
+#: use the default, forkserver.
 FORK = "fork"
 
 

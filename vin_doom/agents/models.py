@@ -35,6 +35,7 @@ from torch import nn
 from torch.distributions import Categorical
 
 from vin_doom.agents.config import MODEL_PRECISIONS, MODELS, PRECISIONS, choices
+from vin_doom.doom.scenario import BUTTONS
 
 __all__ = [
     "DEFAULT_CHANNELS",
@@ -65,8 +66,8 @@ __all__ = [
 DEFAULT_IN_CHANNELS = 4
 #: (height, width) of each frame; `vin_doom.envs.wrappers.TRAINING_SIZE`.
 DEFAULT_FRAME_SIZE = (84, 84)
-#: The paper's actions: 0 move forward, 1 turn left, 2 turn right (`vin_doom.envs.env.ACTIONS`).
-NUM_ACTIONS = 3
+#: The paper's actions: 0 move forward, 1 turn left, 2 turn right.
+NUM_ACTIONS = len(BUTTONS)
 #: Four convolution layers (Fig. 2a). The paper gives no sizes; these are the Atari (DQN)
 #: kernels/strides plus one more 3x3/1 layer: 84x84 -> 20 -> 9 -> 7 -> 5, i.e. a 64x5x5 map.
 DEFAULT_CHANNELS = (32, 64, 64, 64)

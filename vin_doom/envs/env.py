@@ -4,7 +4,9 @@ A thin shell over a built scene: the engine runs the scene's stock ``.cfg``;
 this class adds what the paper's task needs and the engine does not know:
 uniform random starts (teleport), success, geodesic distance, SPL, shaping,
 and observations as a ``Dict``. The `DoomGame` is started lazily on the first
-``reset`` so that each vector-env worker owns its own engine.
+``reset`` so that each vector-env worker owns its own engine, and ViZDoom is imported
+only then: making, wrapping or vectorising envs does not load it. `VinEnv.episode` is
+the episode under way as a value (`vin_doom.envs.episode.Episode`).
 """
 
 from __future__ import annotations
@@ -12,31 +14,33 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-import vizdoom as vzd
 from gymnasium import spaces
 from scipy import ndimage
 
 from vin_doom.doom.engine import Engine, EngineCrashedError
+from vin_doom.doom.scenario import BUTTONS, EPISODE_TIMEOUT_TICS, LIVING_REWARD, MAP_EXIT_REWARD
+from vin_doom.envs.episode import Episode, Point
 from vin_doom.envs.scene import Scene, load_scene
+from vin_doom.plans.sets import DEFAULT_SCENE
 from vin_doom.world.grid import geodesic_distance
 from vin_doom.world.placement import GOAL_RADIUS, MIN_START_GOAL_DISTANCE, START_CLEARANCE
 
-#: Actions of the paper: 0 move forward, 1 turn left, 2 turn right.
-ACTIONS = ("MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT")
+if TYPE_CHECKING:
+    import vizdoom as vzd
+
+    from vin_doom.envs.render import EpisodeRenderer
+
 OBSERVATIONS = ("rgb", "depth", "labels", "pose", "automap")
 DEFAULT_OBSERVATIONS = ("rgb", "depth", "labels", "pose")
 #: Semantic classes of the ``labels`` observation.
 LABEL_WALL, LABEL_FLOOR, LABEL_GOAL, LABEL_OTHER = 0, 1, 2, 3
 GOAL_THING = "TallRedColumn"
-RESOLUTIONS = {
-    (160, 120): vzd.ScreenResolution.RES_160X120,
-    (320, 240): vzd.ScreenResolution.RES_320X240,
-    (640, 480): vzd.ScreenResolution.RES_640X480,
-}
+#: Buffer sizes (width, height) the env offers, each one of ViZDoom's screen resolutions.
+RESOLUTIONS = ((160, 120), (320, 240), (640, 480))
 _LABEL_TABLE = np.full(256, LABEL_OTHER, np.uint8)
 _LABEL_TABLE[LABEL_WALL], _LABEL_TABLE[LABEL_FLOOR] = LABEL_WALL, LABEL_FLOOR
 #: ``paper``: the goal fixed per scene, random start, the episode ends on arrival.
@@ -45,12 +49,27 @@ _LABEL_TABLE[LABEL_WALL], _LABEL_TABLE[LABEL_FLOOR] = LABEL_WALL, LABEL_FLOOR
 TASKS = ("paper", "authors")
 #: Clearance of a run-time goal: room for the pillar and for the player behind it.
 AUTHORS_GOAL_CLEARANCE = 64
-#: ZDoom's summon puts the new actor this far in front of the player (measured).
+#: ZDoom's summon puts the new actor this far in front of the player.
 SUMMON_DISTANCE = 48
-#: The authors' episode: 2100 tics.
-EPISODE_TICS = 2100
-SUCCESS_REWARD = 10.0
-LIVING_REWARD_PER_TIC = -0.0001
+
+
+def screen_resolution(resolution: tuple[int, int]) -> vzd.ScreenResolution:
+    """ViZDoom's enum for one of `RESOLUTIONS` (imports ViZDoom)."""
+    import vizdoom as vzd
+
+    width, height = resolution
+    return getattr(vzd.ScreenResolution, f"RES_{width}X{height}")
+
+
+def _engine_errors() -> tuple[type[Exception], ...]:
+    """ViZDoom's exceptions for an engine that exited or stopped answering."""
+    import vizdoom as vzd
+
+    return (
+        vzd.ViZDoomUnexpectedExitException,
+        vzd.ViZDoomIsNotRunningException,
+        vzd.ViZDoomErrorException,
+    )
 
 
 class VinEnv(gym.Env):
@@ -58,7 +77,7 @@ class VinEnv(gym.Env):
 
     Parameters
     ----------
-    scene: a scene name (``"1bed"``, ``"4bed-07"``) or a path to its ``.cfg``.
+    scene: a scene name (``"1bed"``, the default; ``"4bed-07"``) or a path to its ``.cfg``.
     task: ``"paper"`` (default) or ``"authors"``, see `TASKS`.
     frame_skip: tics per step (the action is repeated).
     resolution: (width, height) of the buffers; 160x120 (fast) to 640x480 (paper).
@@ -68,22 +87,26 @@ class VinEnv(gym.Env):
     shaping: weight of the potential-based geodesic shaping term (0 = sparse).
     shaping_gamma: the shaping's discount; 1 (default) makes it the plain decrease of the
         geodesic distance, which sums over an episode to ``c * (d_start - d_end) / 128``.
-    max_episode_steps: truncation; default the authors' 2100 tics.
+    max_episode_steps: truncation; default the authors' timeout, `EPISODE_TIMEOUT_TICS`.
+
+    The default rewards and timeout, and the actions (`BUTTONS`: 0 forward, 1 turn left,
+    2 turn right), are those the scene's ``.cfg`` is written with (`vin_doom.doom.scenario`).
+    `episode` shows the episode under way; `engine` is the running ViZDoom.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 35 // 4}
 
     def __init__(
         self,
-        scene: str | Path = "1bed",
+        scene: str | Path = DEFAULT_SCENE,
         *,
         task: str = "paper",
         frame_skip: int = 4,
         resolution: tuple[int, int] = (160, 120),
         observations: Sequence[str] = DEFAULT_OBSERVATIONS,
         min_start_distance: float = MIN_START_GOAL_DISTANCE,
-        success_reward: float = SUCCESS_REWARD,
-        living_reward: float = LIVING_REWARD_PER_TIC,
+        success_reward: float = MAP_EXIT_REWARD,
+        living_reward: float = LIVING_REWARD,
         shaping: float = 0.0,
         shaping_gamma: float = 1.0,
         max_episode_steps: int | None = None,
@@ -112,8 +135,10 @@ class VinEnv(gym.Env):
         self.shaping = shaping
         self.shaping_gamma = shaping_gamma
         if max_episode_steps is not None and max_episode_steps < 1:
-            raise ValueError("max_episode_steps must be >= 1 (None: the authors' 2100 tics)")
-        self.max_episode_steps = max_episode_steps or math.ceil(EPISODE_TICS / frame_skip)
+            raise ValueError(
+                f"max_episode_steps must be >= 1 (None: the authors' {EPISODE_TIMEOUT_TICS} tics)"
+            )
+        self.max_episode_steps = max_episode_steps or math.ceil(EPISODE_TIMEOUT_TICS / frame_skip)
         self.render_mode = render_mode
 
         grid = self.scene.info.grid
@@ -129,7 +154,7 @@ class VinEnv(gym.Env):
             self._goal_cells = np.argwhere(grid.box_clearance() >= AUTHORS_GOAL_CLEARANCE)
 
         width, height = self.resolution
-        self.action_space = spaces.Discrete(len(ACTIONS))
+        self.action_space = spaces.Discrete(len(BUTTONS))
         extent = float(max(grid.shape) * grid.cell)
         all_spaces = {
             "rgb": spaces.Box(0, 255, (height, width, 3), np.uint8),
@@ -144,17 +169,44 @@ class VinEnv(gym.Env):
         }
         self.observation_space = spaces.Dict({k: all_spaces[k] for k in self.observation_keys})
         self._engine: Engine | None = None
-        self._buttons = np.eye(len(ACTIONS), dtype=np.int32).tolist()
+        self._renderer: EpisodeRenderer | None = None
+        self._buttons = np.eye(len(BUTTONS), dtype=np.int32).tolist()
         self._last_obs: dict[str, np.ndarray] | None = None
         self._reset_episode_stats()
+
+    # -- public state -----------------------------------------------------------
+
+    @property
+    def episode(self) -> Episode:
+        """The episode under way, as a snapshot; before the first reset an empty one
+        at the scene's goal."""
+        pose = None if self._pose is None else tuple(self._pose.tolist())
+        return Episode(
+            goal=(float(self._goal[0]), float(self._goal[1])),
+            pose=pose,
+            path=tuple(self._path),
+            steps=self._steps,
+            arrivals=self._arrivals,
+            terminated=self._terminated,
+            path_length=self._path_length,
+            start_distance=self._start_distance,
+            distance_to_goal=0.0 if self._terminated else self._current_distance,
+        )
+
+    @property
+    def engine(self) -> Engine | None:
+        """The running engine: None before the first reset, after a crash and after close."""
+        return self._engine
 
     # -- engine ---------------------------------------------------------------
 
     def _configure(self, game: vzd.DoomGame) -> None:
-        game.set_screen_resolution(RESOLUTIONS[self.resolution])
+        import vizdoom as vzd
+
+        game.set_screen_resolution(screen_resolution(self.resolution))
         game.set_screen_format(vzd.ScreenFormat.RGB24)
         game.set_depth_buffer_enabled("depth" in self.observation_keys)
-        # Off unless observed: the labels buffer costs ~40% of the engine's speed.
+        # Off unless observed: the labels buffer slows the engine down markedly.
         game.set_labels_buffer_enabled("labels" in self.observation_keys)
         game.set_automap_buffer_enabled("automap" in self.observation_keys)
         if "automap" in self.observation_keys:
@@ -225,11 +277,7 @@ class VinEnv(gym.Env):
         """Run an engine call; a dead engine becomes one clear error, not a hang."""
         try:
             return call(self._engine.game)
-        except (
-            vzd.ViZDoomUnexpectedExitException,
-            vzd.ViZDoomIsNotRunningException,
-            vzd.ViZDoomErrorException,
-        ) as error:
+        except _engine_errors() as error:  # evaluated only once something was raised
             pid = self._engine.pid
             self._engine.close()
             self._engine = None
@@ -241,7 +289,9 @@ class VinEnv(gym.Env):
 
     # -- gymnasium API ----------------------------------------------------------
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         super().reset(seed=seed)
         self._start_engine()
         engine_seed = int(self.np_random.integers(0, 2**31 - 1))
@@ -260,13 +310,15 @@ class VinEnv(gym.Env):
         obs = self._observe(self._engine_call(start_episode))
         px, py = self._pose[:2]
         self._start_distance = self._current_distance = self._geodesic(px, py)
-        self._path = [(px, py)]
+        self._path = [self._position()]
         return obs, self._info(terminal=False)
 
-    def step(self, action):
+    def step(
+        self, action: int | np.integer | np.ndarray
+    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         if isinstance(action, np.ndarray) and action.shape == () and action.dtype.kind in "iu":
             action = int(action)
-        if not (isinstance(action, (int, np.integer)) and 0 <= action < len(ACTIONS)):
+        if not (isinstance(action, (int, np.integer)) and 0 <= action < len(BUTTONS)):
             raise ValueError(
                 f"invalid action {action!r}; expected 0 (forward), 1 (left), 2 (right)"
             )
@@ -285,24 +337,25 @@ class VinEnv(gym.Env):
         reward = self.living_reward * self.frame_skip
         if finished:
             # The map's exit ring around the goal ended the map: arrival.
-            self._success = True
+            self._terminated = True
             reward += self.success_reward
-            # The engine has no state after the exit: the pose is where the ring was crossed.
-            self._pose[:2] = self._ring_point(*self._path[-1])
+            # The engine has no state after the exit: the pose becomes where the walk from
+            # the last pose (the path's last point) crossed the ring.
+            self._pose[:2] = self._ring_point(*self._pose[:2])
             obs = self._terminal_observation()
             now = 0.0
-            self._add_path_point(*self._pose[:2])
+            self._walk_to(self._position())
         else:
             obs = self._observe(state)
             now = self._geodesic(*self._pose[:2])
-            self._add_path_point(*self._pose[:2])
+            self._walk_to(self._position())
             if self.task == "authors" and math.dist(self._pose[:2], self._goal) < GOAL_RADIUS:
                 # The authors' task: +reward, teleport to a new start, carry on.
                 reward += self.success_reward
                 self._arrivals += 1
                 obs = self._observe(self._engine_call(self._teleport))
                 now = self._geodesic(*self._pose[:2])
-                self._path.append(tuple(self._pose[:2]))
+                self._path.append(self._position())  # a teleport: no distance walked
         self._current_distance = now
         if self.shaping:
             potential = -self.shaping * np.array([previous, now]) / (GOAL_RADIUS * 2)
@@ -317,13 +370,15 @@ class VinEnv(gym.Env):
         game.advance_action(1)
         return game.get_state()
 
-    def render(self):
+    def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
-        from vin_doom.envs.render import render_frame
+        if self._renderer is None:  # drawing needs Pillow: only when rendering
+            from vin_doom.envs.render import EpisodeRenderer
 
+            self._renderer = EpisodeRenderer(self.scene)
         view = self._last_obs["rgb"] if self._last_obs and "rgb" in self._last_obs else None
-        return render_frame(self, view)
+        return self._renderer.frame(self.episode, view, frame_skip=self.frame_skip)
 
     def close(self) -> None:
         if self._engine is not None:
@@ -335,10 +390,10 @@ class VinEnv(gym.Env):
     def _reset_episode_stats(self) -> None:
         self._steps = 0
         self._arrivals = 0
-        self._success = False
+        self._terminated = False
         self._path_length = 0.0
         self._pose: np.ndarray | None = None
-        self._path: list[tuple[float, float]] = []
+        self._path: list[Point] = []
         self._start_distance = float("nan")
         self._current_distance = float("nan")
 
@@ -357,10 +412,13 @@ class VinEnv(gym.Env):
         scale = GOAL_RADIUS / distance
         return (gx + (x - gx) * scale, gy + (y - gy) * scale)
 
-    def _add_path_point(self, x: float, y: float) -> None:
+    def _position(self) -> Point:
+        return float(self._pose[0]), float(self._pose[1])
+
+    def _walk_to(self, point: Point) -> None:
         if self._path:
-            self._path_length += math.dist(self._path[-1], (x, y))
-        self._path.append((x, y))
+            self._path_length += math.dist(self._path[-1], point)
+        self._path.append(point)
 
     def _observe(self, state: vzd.GameState) -> dict[str, np.ndarray]:
         x, y, angle = state.game_variables[:3]
@@ -404,18 +462,19 @@ class VinEnv(gym.Env):
         return obs
 
     def _info(self, terminal: bool) -> dict[str, Any]:
+        episode = self.episode
         info = {
-            "distance_to_goal": 0.0 if self._success else self._current_distance,
-            "success": self._success or self._arrivals > 0,
-            "path_length": self._path_length,
-            "start_distance": self._start_distance,
-            "steps": self._steps,
-            "arrivals": self._arrivals,
-            "tics": self._steps * self.frame_skip,
+            "distance_to_goal": episode.distance_to_goal,
+            "success": episode.success,
+            "path_length": episode.path_length,
+            "start_distance": episode.start_distance,
+            "steps": episode.steps,
+            "arrivals": episode.arrivals,
+            "tics": episode.steps * self.frame_skip,
         }
         if terminal and self.task == "paper":  # SPL has no meaning for several goals
-            shortest = self._start_distance - GOAL_RADIUS  # to the success ring, not the centre
-            info["spl"] = spl(self._success, shortest, self._path_length)
+            shortest = episode.start_distance - GOAL_RADIUS  # to the success ring, not the centre
+            info["spl"] = spl(episode.terminated, shortest, episode.path_length)
         return info
 
 

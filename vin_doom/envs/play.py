@@ -12,13 +12,16 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from PIL import Image
 
 from vin_doom.files import atomic_path
 from vin_doom.world.oracle import GeodesicOracle
+
+if TYPE_CHECKING:
+    from vin_doom.world.grid import NavGrid
 
 Agent = Callable[[dict[str, np.ndarray], dict[str, Any]], int]
 AGENTS = ("random", "oracle")
@@ -43,7 +46,9 @@ class OracleAgent:
     moves between episodes); the oracle is re-planned when it changes.
     """
 
-    def __init__(self, grid, goal: tuple[float, float] | Callable[[], tuple[float, float]]):
+    def __init__(
+        self, grid: NavGrid, goal: tuple[float, float] | Callable[[], tuple[float, float]]
+    ) -> None:
         self.grid = grid
         self._goal_of = goal if callable(goal) else (lambda: goal)
         self._goal: tuple[float, float] | None = None
@@ -61,14 +66,14 @@ class OracleAgent:
 
 def make_agent(name: str, env: Any, seed: int | None = None) -> Agent:
     """A built-in agent for ``env`` by name: ``random`` or ``oracle`` (which follows
-    the env's current goal, its private ``_goal``, where the task moves it)."""
+    the goal of the env's `VinEnv.episode`, where the task moves it)."""
     if name == "random":
         return RandomAgent(int(env.action_space.n), seed)
     if name == "oracle":
         base = getattr(env, "unwrapped", env)
         info = base.scene.info
-        if hasattr(base, "_goal"):
-            return OracleAgent(info.grid, lambda: base._goal)
+        if hasattr(base, "episode"):
+            return OracleAgent(info.grid, lambda: base.episode.goal)
         return OracleAgent(info.grid, info.placement.goal)
     raise ValueError(f"unknown agent {name!r} (choose {', '.join(AGENTS)})")
 

@@ -1,20 +1,22 @@
 """Pictures of an episode: the player's first-person view beside the map from above.
 
-`TopDownMap` draws a scene seen from above (floor, walls, goal ring) once and
-caches it; each frame only copies that picture and adds the path walked so far
-and the player. `render_frame` is what `VinEnv.render()` returns in
-``render_mode="rgb_array"``. The build previews (`vin_doom.build.preview`) draw their
-top view with the same class.
+A frame is a function of a scene and an `Episode` (`VinEnv.episode`), never of an env's
+fields. `TopDownMap` draws the scene from above (floor, walls, goal ring) once; each
+frame copies that picture and adds the path walked so far and the player.
+`EpisodeRenderer` keeps one scene's map from frame to frame: `VinEnv.render()` draws
+through one in ``render_mode="rgb_array"``. The build previews (`vin_doom.build.preview`)
+draw their top view with the same class.
 """
 
 from __future__ import annotations
 
 import functools
-from typing import Any
 
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
+from vin_doom.envs.episode import Episode, Point
+from vin_doom.envs.scene import Scene
 from vin_doom.world.geometry import wall_loops
 from vin_doom.world.topdown import BACKGROUND, SIDE, TopDownMap
 
@@ -24,55 +26,70 @@ VIEW_SIZE = (320, SIDE)
 #: Doom caps a player's speed at 30 map units per tic (MAXMOVE): a longer jump
 #: between two path points of one step is a teleport, and the line is broken there.
 MAX_MOVE_PER_TIC = 30
-#: Attribute of the env under which `render_frame` caches its `TopDownMap`.
-_CACHE_ATTRIBUTE = "_vin_render_map"
 
 
-def scene_map(env: Any) -> TopDownMap:
-    """The env's `TopDownMap`, drawn on first use and cached on the env object.
+def scene_map(
+    scene: Scene, goal: Point | None = None, cached: TopDownMap | None = None
+) -> TopDownMap:
+    """The scene's `TopDownMap` with ``goal`` (default: the scene's own goal).
 
-    The goal is the env's current one (``env._goal``: the ``authors`` task draws a
-    new goal each episode), else the scene's; a new goal redraws the map once.
+    ``cached``, a map drawn before, comes back as it is where it shows this scene with
+    this goal; for another goal it is redrawn with the walls kept (not traced again).
     """
-    info = env.scene.info
-    goal = getattr(env, "_goal", None)
+    info = scene.info
     goal = info.placement.goal if goal is None else goal
     goal = (float(goal[0]), float(goal[1]))
-    cached = getattr(env, _CACHE_ATTRIBUTE, None)
     if cached is not None and cached.grid is info.grid:
-        if cached.goal == goal:
-            return cached
-        topdown = cached.with_goal(goal)
-    else:
-        grid = info.grid
-        topdown = TopDownMap(grid, wall_loops(grid.free, grid.cell), goal)
-    setattr(env, _CACHE_ATTRIBUTE, topdown)
-    return topdown
+        return cached if cached.goal == goal else cached.with_goal(goal)
+    grid = info.grid
+    return TopDownMap(grid, wall_loops(grid.free, grid.cell), goal)
 
 
-def render_frame(env: Any, view: np.ndarray | None) -> np.ndarray:
+class EpisodeRenderer:
+    """`render_frame` for the episodes of one scene, its map drawn once and kept (an
+    episode with another goal, the ``authors`` task's, redraws it once)."""
+
+    def __init__(self, scene: Scene) -> None:
+        self.scene = scene
+        self._map: TopDownMap | None = None
+
+    def scene_map(self, goal: Point | None = None) -> TopDownMap:
+        """The scene's map with ``goal`` (see `scene_map`), kept for the next frame."""
+        self._map = scene_map(self.scene, goal, self._map)
+        return self._map
+
+    def frame(
+        self, episode: Episode, view: np.ndarray | None, *, frame_skip: int = 1
+    ) -> np.ndarray:
+        """`render_frame` of ``episode``, on the kept map."""
+        topdown = self.scene_map(episode.goal)
+        view_image = _view(view, "goal reached" if episode.terminated else "no view")
+        if view is not None and episode.terminated:
+            _caption(view_image, "goal reached")
+        max_jump = MAX_MOVE_PER_TIC * frame_skip
+        top = topdown.frame(episode.path, episode.pose, max_jump=max_jump)
+        height = max(view_image.height, top.height)
+        out = np.full((height, view_image.width + top.width, 3), BACKGROUND, np.uint8)
+        vy = (height - view_image.height) // 2
+        ty = (height - top.height) // 2
+        out[vy : vy + view_image.height, : view_image.width] = np.asarray(view_image)
+        out[ty : ty + top.height, view_image.width :] = np.asarray(top)
+        return out
+
+
+def render_frame(
+    scene: Scene, episode: Episode, view: np.ndarray | None, *, frame_skip: int = 1
+) -> np.ndarray:
     """One (H, W, 3) uint8 picture: the first-person ``view`` scaled to `VIEW_SIZE`
-    beside the map from above with the path so far and the player.
+    beside the scene from above with the episode's path and player.
 
-    ``view`` is the env's rgb observation, or None where there is none (the
-    episode is over, or rgb is not observed): the view half is then black with a
-    line of text. Reads the env's scene and its private ``_path``, ``_pose``,
-    ``_goal`` and ``_success`` (VinEnv exposes no public episode state).
+    ``view`` is the rgb observation, or None where there is none (the episode is over,
+    or rgb is not observed): the view half is then black with a line of text.
+    ``frame_skip``, the env's tics per step, sets the farthest a player walks in a step:
+    two path points farther apart (a teleport) are not joined. The map is drawn afresh;
+    `EpisodeRenderer` keeps it from frame to frame.
     """
-    topdown = scene_map(env)
-    success = bool(getattr(env, "_success", False))
-    view_image = _view(view, "goal reached" if success else "no view")
-    if view is not None and success:
-        _caption(view_image, "goal reached")
-    max_jump = MAX_MOVE_PER_TIC * getattr(env, "frame_skip", 1)
-    top = topdown.frame(getattr(env, "_path", ()), getattr(env, "_pose", None), max_jump=max_jump)
-    height = max(view_image.height, top.height)
-    out = np.full((height, view_image.width + top.width, 3), BACKGROUND, np.uint8)
-    vy = (height - view_image.height) // 2
-    ty = (height - top.height) // 2
-    out[vy : vy + view_image.height, : view_image.width] = np.asarray(view_image)
-    out[ty : ty + top.height, view_image.width :] = np.asarray(top)
-    return out
+    return EpisodeRenderer(scene).frame(episode, view, frame_skip=frame_skip)
 
 
 def _view(view: np.ndarray | None, missing: str) -> Image.Image:

@@ -7,16 +7,17 @@ so the wrappers, vector envs and the A2C loop need no change.
 Each scene has its own `VinEnv`, made the first time the scene is drawn, and so its own
 ViZDoom process (started by that env's first ``reset``). Engines stay open: switching
 scenes between episodes costs nothing, where reloading a map would cost a restart of the
-engine. An engine holds some tens of MB, so a large set in many vector-env workers adds
-up; ``max_engines`` bounds the open envs per `SceneSetEnv` (the least recently drawn is
+engine. Each open engine holds its own memory, so a large set in many vector-env workers
+adds up; ``max_engines`` bounds the open envs per `SceneSetEnv` (the least recently drawn is
 closed, and remade when drawn again).
 """
 
 from __future__ import annotations
 
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -90,6 +91,12 @@ class SceneSetEnv(gym.Env):
         """The `VinEnv` of the episode under way."""
         return self._envs.get(self._current) if self._current is not None else None
 
+    @property
+    def open_envs(self) -> Mapping[str, VinEnv]:
+        """The sub-envs made and not closed, by scene, least recently drawn first (a
+        read-only view that follows the set)."""
+        return MappingProxyType(self._envs)
+
     def _env_for(self, name: str) -> VinEnv:
         """The scene's env, made on first use; the least recently used beyond
         ``max_engines`` is closed."""
@@ -107,7 +114,9 @@ class SceneSetEnv(gym.Env):
             oldest.close()
         return env
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         super().reset(seed=seed)
         name = self.scene_names[int(self.np_random.integers(len(self.scene_names)))]
         episode_seed = int(self.np_random.integers(0, 2**31 - 1))
@@ -117,14 +126,16 @@ class SceneSetEnv(gym.Env):
         self._current = name
         return obs, {**info, "scene": name}
 
-    def step(self, action):
+    def step(
+        self, action: int | np.integer | np.ndarray
+    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         env = self.current_env
         if env is None:
             raise RuntimeError("call reset() before step()")
         obs, reward, terminated, truncated, info = env.step(action)
         return obs, reward, terminated, truncated, {**info, "scene": self._current}
 
-    def render(self):
+    def render(self) -> np.ndarray | None:
         env = self.current_env
         return None if env is None else env.render()
 

@@ -7,12 +7,11 @@ so each engine is started inside the worker that owns it; the env factories
 are module-level `functools.partial` objects, picklable under any
 multiprocessing start method.
 
-Why not gymnasium's `AsyncVectorEnv`: a training env step costs ~0.3 ms of CPU in
-one process (Python and its engine); in `AsyncVectorEnv` it costs ~0.5 ms, the rest
-being the round trip (each step pickles a tuple with every env's info dict through
-the pipe, the parent merges the infos one worker after another, and every process
-blocks and wakes). On two cores shared with the trainer, CPU per step is what sets
-the rate. `VinVectorEnv` moves a few bytes per step, ~0.4 ms of CPU in all:
+Why not gymnasium's `AsyncVectorEnv`: there a training env step costs much more CPU
+than in one process, the rest being the round trip (each step pickles a tuple with
+every env's info dict through the pipe, the parent merges the infos one worker after
+another, and every process blocks and wakes). On two cores shared with the trainer,
+CPU per step is what sets the rate. `VinVectorEnv` moves a few bytes per step:
 observations, rewards and done flags are written by the workers straight into
 shared memory; per step the parent sends each worker its actions as raw bytes and
 gets back an empty reply unless an episode ended or started (then the infos of
@@ -23,7 +22,11 @@ processes than cores. (CPU per step: ``benchmarks/env_speed.py``.)
 Workers are started with ``forkserver`` by default: the parent may hold
 threads (torch, a running engine) that ``fork`` would copy in an undefined
 state, and ``forkserver`` starts workers from a clean, single-threaded
-process about as fast as ``fork`` (see ``benchmarks/env_speed.py``).
+process. Each worker imports what its envs need, all workers at once. The fork
+server's preload list is process-wide and left to the application: one that starts
+several vector envs may preload ``vin_doom.envs.vector``, ``vin_doom.envs.wrappers``,
+``vin_doom.envs.scene_set`` and ``vizdoom`` (`multiprocessing.set_forkserver_preload`,
+before the first) so that later workers start with them imported.
 """
 
 from __future__ import annotations
@@ -56,6 +59,8 @@ from gymnasium.vector.utils import (
     iterate,
     read_from_shared_memory,
 )
+
+from vin_doom.plans.sets import DEFAULT_SCENE
 
 DEFAULT_CONTEXT = "forkserver"
 #: Seconds a worker may take to answer one command (an engine start under load takes a
@@ -110,9 +115,8 @@ class VinVectorEnv(VectorEnv):
     this process may use); default: when the workers cover all those cores, so that
     no core gets two workers of one vector env while another has none. A worker and
     its engine hand the CPU to each other every step: on one core the hand-off
-    needs no cross-core wake-up and finds its caches warm (on two busy cores
-    ``vec 2`` ran 1.2-1.6x faster pinned, ``benchmarks/env_speed.py``); Sample
-    Factory pins its workers likewise.
+    needs no cross-core wake-up and finds its caches warm (``benchmarks/env_speed.py``
+    compares ``vec 2`` pinned and not); Sample Factory pins its workers likewise.
     ``copy``: return copies of the observations (else views of the shared memory,
     overwritten by the next step).
 
@@ -153,22 +157,35 @@ class VinVectorEnv(VectorEnv):
         if not 1 <= workers <= self.num_envs:
             raise ValueError(f"workers must be 1 to num_envs ({self.num_envs}), got {workers}")
         self.copy, self.all_infos, self.timeout = copy, all_infos, timeout
+        self._take_spaces(env_fns[0])
+        ctx = multiprocessing.get_context(context)
+        memory = self._share_memory(ctx)
+        self._assign_workers(workers, pin)
+        try:
+            for k, block in enumerate(self.worker_envs):
+                self._start_worker(ctx, k, env_fns[block.start : block.stop], memory)
+            self._pollers = [self._poller(k) for k in range(workers)]
+            self._gather(range(workers))  # each worker says when its envs are made
+        except BaseException:
+            self.close(terminate=True)
+            raise
 
-        dummy = env_fns[0]()
+    def _take_spaces(self, make_env: Callable[[], gym.Env]) -> None:
+        """Spaces and metadata from one env made here and closed at once."""
+        dummy = make_env()
         self.metadata = dict(dummy.metadata)
         self.metadata["autoreset_mode"] = self.autoreset_mode = AutoresetMode.NEXT_STEP
         self.render_mode = dummy.render_mode
         self.single_observation_space = dummy.observation_space
         self.single_action_space = dummy.action_space
         dummy.close()
-        del dummy
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._raw_actions = isinstance(self.single_action_space, _ARRAY_SPACES)
 
-        ctx = multiprocessing.get_context(context)
-        if ctx.get_start_method() == "forkserver":
-            _preload_in_forkserver(ctx)
+    def _share_memory(self, ctx: multiprocessing.context.BaseContext) -> tuple[Any, Any, Any]:
+        """The batch the workers write into (observations, rewards, done flags), and
+        this side's views of it."""
         obs_memory = create_shared_memory(self.single_observation_space, self.num_envs, ctx)
         self._obs = read_from_shared_memory(
             self.single_observation_space, obs_memory, self.num_envs
@@ -177,7 +194,10 @@ class VinVectorEnv(VectorEnv):
         done_memory = ctx.RawArray(ctypes.c_bool, 2 * self.num_envs)
         self._rewards = np.frombuffer(reward_memory, np.float64)
         self._terminated, self._truncated = np.frombuffer(done_memory, np.bool_).reshape(2, -1)
+        return obs_memory, reward_memory, done_memory
 
+    def _assign_workers(self, workers: int, pin: bool | None) -> None:
+        """Split the envs into ``workers`` contiguous blocks and choose their cores."""
         #: The envs of each worker: ``worker_envs[k]`` is a range of env indices.
         self.worker_envs = [
             range(int(block[0]), int(block[-1]) + 1)
@@ -191,40 +211,40 @@ class VinVectorEnv(VectorEnv):
         self.worker_cores = [
             cores[k % len(cores)] if pin and cores else None for k in range(workers)
         ]
-        try:
-            for k, block in enumerate(self.worker_envs):
-                parent_conn, child_conn = ctx.Pipe()
-                process = ctx.Process(
-                    target=_worker,
-                    name=f"VinVectorEnv-worker-{k}",
-                    args=(
-                        block.start,
-                        CloudpickleWrapper(
-                            functools.partial(_make_all, env_fns[block.start : block.stop])
-                        ),
-                        child_conn,
-                        parent_conn,
-                        (obs_memory, reward_memory, done_memory),
-                        # not the space itself: a Box pickles its bounds (113 KB for 4x84x84),
-                        # more than a pipe holds, so each start would wait for its worker's
-                        # imports and the workers would start one after another
-                        _layout(self.single_observation_space),
-                        self.num_envs,
-                        all_infos,
-                        self.worker_cores[k],
-                    ),
-                    daemon=True,
-                )
-                self._processes.append(process)
-                self._conns.append(parent_conn)
-                process.start()
-                child_conn.close()  # so that a dead worker reads as EOF here
-                self._pending[k] = True  # the worker says when its envs are made
-            self._pollers = [self._poller(k) for k in range(workers)]
-            self._gather(range(workers))
-        except BaseException:
-            self.close(terminate=True)
-            raise
+
+    def _start_worker(
+        self,
+        ctx: multiprocessing.context.BaseContext,
+        k: int,
+        env_fns: Sequence[Callable[[], gym.Env]],
+        memory: tuple[Any, Any, Any],
+    ) -> None:
+        """Start worker ``k`` on its block of envs; its first reply says they are made."""
+        parent_conn, child_conn = ctx.Pipe()
+        process = ctx.Process(
+            target=_worker,
+            name=f"VinVectorEnv-worker-{k}",
+            args=(
+                self.worker_envs[k].start,
+                CloudpickleWrapper(functools.partial(_make_all, env_fns)),
+                child_conn,
+                parent_conn,
+                memory,
+                # not the space itself: a Box pickles its bounds, for images more than a
+                # pipe holds, so each start would wait for its worker's imports and the
+                # workers would start one after another
+                _layout(self.single_observation_space),
+                self.num_envs,
+                self.all_infos,
+                self.worker_cores[k],
+            ),
+            daemon=True,
+        )
+        self._processes.append(process)
+        self._conns.append(parent_conn)
+        process.start()
+        child_conn.close()  # so that a dead worker reads as EOF here
+        self._pending[k] = True
 
     # -- gymnasium API ----------------------------------------------------------------
 
@@ -510,27 +530,6 @@ def _write(view: Any, index: int, value: Any) -> None:
         view[index] = value
 
 
-#: Imported once by the fork server (when vin-doom starts it), so that each worker it forks
-#: has them already: a second vector env in one process started in 0.04 s instead of 0.45.
-_FORKSERVER_PRELOAD = (
-    "vin_doom.envs.vector",
-    "vin_doom.envs.scene_set",
-    "vin_doom.envs.wrappers",
-    "vizdoom",
-)
-
-
-def _preload_in_forkserver(ctx: Any) -> None:
-    """Add `_FORKSERVER_PRELOAD` to the fork server's preload list, keeping the caller's
-    (no effect once the server runs)."""
-    from multiprocessing import forkserver
-
-    current = list(getattr(forkserver._forkserver, "_preload_modules", []))
-    missing = [name for name in _FORKSERVER_PRELOAD if name not in current]
-    if missing:
-        ctx.set_forkserver_preload(current + missing)
-
-
 def _layout(space: gym.Space) -> Any:
     """What fixes a space's shared-memory batch: the shape and dtype of each leaf."""
     if isinstance(space, spaces.Dict):
@@ -559,81 +558,13 @@ def _worker(
     if core is not None:  # before any env exists: its engine inherits the affinity
         with contextlib.suppress(OSError):  # a core taken away since: run unpinned
             os.sched_setaffinity(0, {core})
-    obs_memory, reward_memory, done_memory = memory
-    rewards = np.frombuffer(reward_memory, np.float64)
-    terminated, truncated = np.frombuffer(done_memory, np.bool_).reshape(2, -1)
     envs: list[gym.Env] = []
     try:
         envs = make_envs()
-        for j, env in enumerate(envs):
-            if _layout(env.observation_space) != layout:
-                raise ValueError(
-                    f"env {first + j}'s observation space {env.observation_space} does not "
-                    f"match env 0's (shapes and dtypes {layout})"
-                )
-        obs = read_from_shared_memory(envs[0].observation_space, obs_memory, num_envs)
-        action_space = envs[0].action_space
-        autoreset = [False] * len(envs)
+        _check_layouts(envs, first, layout)
+        served = _WorkerEnvs(envs, first, memory, num_envs, all_infos)
         conn.send_bytes(b"")  # ready
-        while True:
-            try:
-                message = conn.recv_bytes()
-            except (EOFError, OSError):
-                return  # the parent is gone
-            command = message[:1]
-            try:
-                if command in (_STEP, _STEP_PICKLED):
-                    if command == _STEP:
-                        actions = np.frombuffer(message, action_space.dtype, offset=1)
-                        actions = actions.reshape(len(envs), *action_space.shape).copy()
-                    else:
-                        actions = pickle.loads(message[1:])
-                    infos = []
-                    for j, env in enumerate(envs):
-                        i = first + j
-                        if autoreset[j]:
-                            observation, info = env.reset()
-                            reward, term, trunc = 0.0, False, False
-                            boundary = True
-                        else:
-                            observation, reward, term, trunc, info = env.step(actions[j])
-                            boundary = term or trunc
-                        autoreset[j] = term or trunc
-                        _write(obs, i, observation)
-                        rewards[i], terminated[i], truncated[i] = reward, term, trunc
-                        if info and (boundary or all_infos):
-                            infos.append((i, info))
-                    reply = _INFOS + pickle.dumps(infos, pickle.HIGHEST_PROTOCOL) if infos else b""
-                elif command == _RESET:
-                    jobs, options = pickle.loads(message[1:])
-                    infos = []
-                    for j, seed in jobs:
-                        observation, info = envs[j].reset(seed=seed, options=options)
-                        autoreset[j] = False
-                        i = first + j
-                        _write(obs, i, observation)
-                        terminated[i] = truncated[i] = False
-                        infos.append((i, info))
-                    reply = _INFOS + pickle.dumps(infos, pickle.HIGHEST_PROTOCOL)
-                elif command == _CALL:
-                    name, args, kwargs, invoke = pickle.loads(message[1:])
-                    values = []
-                    for env in envs:
-                        value = env.get_wrapper_attr(name)
-                        values.append(
-                            value(*args, **kwargs) if invoke and callable(value) else value
-                        )
-                    reply = _RESULT + pickle.dumps(values, pickle.HIGHEST_PROTOCOL)
-                elif command == _CLOSE:
-                    for env in envs:
-                        env.close()
-                    conn.send_bytes(b"")
-                    return
-                else:
-                    raise RuntimeError(f"unknown vector env command {command!r}")
-            except Exception as error:
-                reply = _error_reply(error)
-            conn.send_bytes(reply)
+        _serve(conn, served)
     except Exception as error:  # making the envs failed: say why, then exit
         with contextlib.suppress(Exception):
             conn.send_bytes(_error_reply(error))
@@ -642,6 +573,109 @@ def _worker(
             with contextlib.suppress(Exception):
                 env.close()
         conn.close()
+
+
+def _check_layouts(envs: Sequence[gym.Env], first: int, layout: Any) -> None:
+    for j, env in enumerate(envs):
+        if _layout(env.observation_space) != layout:
+            raise ValueError(
+                f"env {first + j}'s observation space {env.observation_space} does not "
+                f"match env 0's (shapes and dtypes {layout})"
+            )
+
+
+def _serve(conn: Connection, served: _WorkerEnvs) -> None:
+    """Answer each command (an env's exception is sent as the reply) until _CLOSE or
+    until the parent is gone."""
+    while True:
+        try:
+            message = conn.recv_bytes()
+        except (EOFError, OSError):
+            return  # the parent is gone
+        try:
+            if message[:1] == _CLOSE:
+                served.close()
+                conn.send_bytes(b"")
+                return
+            reply = served.run(message)
+        except Exception as error:
+            reply = _error_reply(error)
+        conn.send_bytes(reply)
+
+
+class _WorkerEnvs:
+    """A worker's envs and its views of the shared batch: runs the parent's commands."""
+
+    def __init__(
+        self,
+        envs: list[gym.Env],
+        first: int,
+        memory: tuple[Any, Any, Any],
+        num_envs: int,
+        all_infos: bool,
+    ) -> None:
+        obs_memory, reward_memory, done_memory = memory
+        self.envs, self.first, self.all_infos = envs, first, all_infos
+        self.obs = read_from_shared_memory(envs[0].observation_space, obs_memory, num_envs)
+        self.rewards = np.frombuffer(reward_memory, np.float64)
+        self.terminated, self.truncated = np.frombuffer(done_memory, np.bool_).reshape(2, -1)
+        self.action_space = envs[0].action_space
+        self.autoreset = [False] * len(envs)
+
+    def run(self, message: bytes) -> bytes:
+        """The reply to one command other than _CLOSE."""
+        command = message[:1]
+        if command == _STEP:
+            actions = np.frombuffer(message, self.action_space.dtype, offset=1)
+            return self.step(actions.reshape(len(self.envs), *self.action_space.shape).copy())
+        if command == _STEP_PICKLED:
+            return self.step(pickle.loads(message[1:]))
+        if command == _RESET:
+            return self.reset(*pickle.loads(message[1:]))
+        if command == _CALL:
+            return self.call(*pickle.loads(message[1:]))
+        raise RuntimeError(f"unknown vector env command {command!r}")
+
+    def step(self, actions: Sequence[Any]) -> bytes:
+        """Step each env, or reset it where its episode ended at the last step."""
+        infos = []
+        for j, env in enumerate(self.envs):
+            i = self.first + j
+            if self.autoreset[j]:
+                observation, info = env.reset()
+                reward, term, trunc = 0.0, False, False
+                boundary = True
+            else:
+                observation, reward, term, trunc, info = env.step(actions[j])
+                boundary = term or trunc
+            self.autoreset[j] = term or trunc
+            _write(self.obs, i, observation)
+            self.rewards[i], self.terminated[i], self.truncated[i] = reward, term, trunc
+            if info and (boundary or self.all_infos):
+                infos.append((i, info))
+        return _INFOS + pickle.dumps(infos, pickle.HIGHEST_PROTOCOL) if infos else b""
+
+    def reset(self, jobs: list[tuple[int, int | None]], options: dict[str, Any] | None) -> bytes:
+        infos = []
+        for j, seed in jobs:
+            observation, info = self.envs[j].reset(seed=seed, options=options)
+            self.autoreset[j] = False
+            i = self.first + j
+            _write(self.obs, i, observation)
+            self.terminated[i] = self.truncated[i] = False
+            infos.append((i, info))
+        return _INFOS + pickle.dumps(infos, pickle.HIGHEST_PROTOCOL)
+
+    def call(self, name: str, args: tuple, kwargs: dict, invoke: bool) -> bytes:
+        values = []
+        for env in self.envs:
+            value = env.get_wrapper_attr(name)
+            values.append(value(*args, **kwargs) if invoke and callable(value) else value)
+        return _RESULT + pickle.dumps(values, pickle.HIGHEST_PROTOCOL)
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
 
 
 def _error_reply(error: BaseException) -> bytes:
@@ -674,7 +708,7 @@ def _make_worker_env(
 
 
 def make_env_fns(
-    scene: str = "1bed",
+    scene: str = DEFAULT_SCENE,
     num_envs: int = 2,
     *,
     seed: int | None = None,
@@ -692,7 +726,7 @@ def make_env_fns(
 
 
 def make_vector_env(
-    scene: str = "1bed",
+    scene: str = DEFAULT_SCENE,
     num_envs: int = 2,
     *,
     asynchronous: bool = True,

@@ -11,9 +11,8 @@ they are. Two are replaced by Pillow equivalents:
 
 - `GrayscaleFrame` computes what gymnasium's `GrayscaleObservation` computes
   (the same luma weights, within one grey level) in Pillow's C code: gymnasium's
-  float64 NumPy version took 0.4-1.5 ms per 160x120 frame, several times the
-  engine's own step, and made the training env 2.6x slower than bare ViZDoom
-  (``benchmarks/env_speed.py``).
+  float64 NumPy version costs more than the engine's own step
+  (``benchmarks/env_speed.py`` compares the training env with bare ViZDoom).
 - `ResizeFrame`: gymnasium's `ResizeObservation` needs OpenCV, which is not a
   dependency of vin-doom; Pillow's ``BOX`` filter averages areas like the
   OpenCV ``INTER_AREA`` that gymnasium uses.
@@ -30,6 +29,8 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.wrappers import FrameStackObservation, RecordEpisodeStatistics
 from PIL import Image
+
+from vin_doom.plans.sets import DEFAULT_SCENE
 
 #: The paper's preprocessing: 84x84 grayscale frames, 4 stacked.
 TRAINING_SIZE = (84, 84)
@@ -125,7 +126,7 @@ def wrap_for_training(
 
 
 def make_training_env(
-    scene: str = "1bed",
+    scene: str = DEFAULT_SCENE,
     *,
     size: tuple[int, int] = TRAINING_SIZE,
     stack: int = TRAINING_STACK,
@@ -139,7 +140,7 @@ def make_training_env(
     the same wrappers. ``env_kwargs`` go to `VinEnv` (``resolution``, ``shaping``,
     ``max_episode_steps`` ...; ``max_engines`` too for a set).
     """
-    from vin_doom.envs.scene_set import make_scene_env  # imports ViZDoom: only when an env is made
+    from vin_doom.envs.scene_set import make_scene_env  # the env's modules: when one is made
 
     if "observations" in env_kwargs:
         raise TypeError("make_training_env observes only 'rgb'; use VinEnv for other keys")
