@@ -38,7 +38,7 @@ from vin_doom.agents.a2c import train
 from vin_doom.agents.config import A2CConfig
 from vin_doom.agents.models import make_model
 from vin_doom.agents.progress import PROGRESS_NAME
-from vin_doom.envs.vector import make_vector_env
+from vin_doom.envs.vector import make_vector_env, preload_worker_modules
 from vin_doom.envs.wrappers import make_training_env
 
 FRAME_SKIP = 4
@@ -162,6 +162,7 @@ def main() -> None:
         "--warmup", type=float, default=0.1, help="share of the frames left out of the steady rate"
     )
     args = parser.parse_args()
+    preload_worker_modules()  # as `vin train` does
     print(
         f"{args.frames} game frames, {args.envs} envs, n-steps {args.steps}, "
         f"{args.repeats} repeats, {os.cpu_count()} cores; game frames/s"

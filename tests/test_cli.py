@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,11 +17,78 @@ from PIL import Image
 ROOMS = "XXXXXXXXX\nX   X   X\nX       X\nX   X   X\nXXXXXXXXX\n"
 
 
+#: Wide enough that no help row wraps (`help_panels` joins wrapped rows anyway).
+WIDE = {"TERMINAL_WIDTH": "1000"}
+
+
+def help_panels(text: str) -> dict[str, dict[str, str]]:
+    """A rich help screen's panels: title -> {first word of each row: the row's text, its
+    wrapped lines joined and its spaces collapsed}."""
+    panels: dict[str, dict[str, str]] = {}
+    rows: dict[str, str] | None = None
+    key = ""
+    for line in text.splitlines():
+        if line.startswith("╭─"):
+            rows = panels.setdefault(line.strip("╭─╮ "), {})
+        elif line.startswith("╰"):
+            rows = None
+        elif rows is not None and line.startswith("│"):
+            inner = line.rstrip()[1:].rstrip("│")
+            if inner[1:2].strip():  # a row starts in the first column, a wrapped line later
+                key = inner.split()[0]
+                rows[key] = ""
+            rows[key] = " ".join(f"{rows[key]} {inner}".split())
+    return panels
+
+
 def test_help_lists_the_commands(tmp_path):
     result = vin("--help", cwd=tmp_path)
     assert result.returncode == 0
     for command in ("build-wads", "inspect", "plans"):
         assert command in result.stdout
+
+
+def test_vin_and_python_m_vin_doom_list_the_same_commands(tmp_path):
+    installed = vin("--help", cwd=tmp_path, env=WIDE)
+    module = subprocess.run(
+        [sys.executable, "-m", "vin_doom", "--help"],
+        cwd=tmp_path,
+        env={**os.environ, **WIDE},
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert installed.returncode == module.returncode == 0, module.stderr
+    commands = list(help_panels(installed.stdout)["Commands"])
+    assert commands == list(help_panels(module.stdout)["Commands"])
+    assert sorted(commands) == ["build-wads", "eval", "inspect", "plans", "play", "train"]
+
+
+def test_train_help_has_an_option_for_every_training_setting(tmp_path):
+    """Each `A2CConfig` field is an option of `vin train`, with the field's help text."""
+    from vin_doom.agents.config import A2CConfig
+
+    result = vin("train", "--help", cwd=tmp_path, env=WIDE)
+    assert result.returncode == 0, result.stderr
+    rows = {k: v for panel in help_panels(result.stdout).values() for k, v in panel.items()}
+    renamed = {"num_envs": "--envs", "num_steps": "--steps"}
+    for field in dataclasses.fields(A2CConfig):
+        option = renamed.get(field.name, "--" + field.name.replace("_", "-"))
+        assert option in rows, f"{field.name}: no {option} in vin train --help"
+        assert " ".join(field.metadata["help"].split()) in rows[option], field.name
+    for option in ("--resume", "--model", "--frames", "--seed", "--out", "--tutor", "--lr"):
+        assert option in rows
+    assert "--no-overlap" in rows["--overlap"] and "a2c|ts|ats" in rows["--model"]
+
+
+def test_eval_help_shows_the_one_default_of_evaluation_episodes(tmp_path):
+    from vin_doom.experiments.config import ExperimentConfig
+
+    result = vin("eval", "--help", cwd=tmp_path, env=WIDE)
+    assert result.returncode == 0, result.stderr
+    episodes = help_panels(result.stdout)["Options"]["--episodes"]
+    assert f"[default: {ExperimentConfig().eval_episodes}]" in episodes
 
 
 @pytest.mark.engine

@@ -7,8 +7,9 @@ from pathlib import Path
 
 import pytest
 
+from vin_doom.agents.config import A2CConfig
+from vin_doom.experiments.config import ExperimentConfig
 from vin_doom.experiments.paper import (
-    ExperimentConfig,
     parse_pair,
     parse_sets,
     run_one,
@@ -54,12 +55,72 @@ def test_config_rejects_nonsense() -> None:
             ExperimentConfig(**bad).check()
 
 
-TINY = dict(frames=160, tutor_frames=160, seeds=1, num_envs=1, num_steps=5, eval_episodes=1)
+def test_runs_share_the_training_settings_and_set_their_own(tmp_path: Path) -> None:
+    train = A2CConfig(frames=1000, gamma=0.9, freeze_tutor=True)
+    config = ExperimentConfig(train=train, seeds=1, runs_dir=tmp_path)
+    runs = {s.model: s.train_config(config) for s in transfer_specs("2bed:1bed", config, tmp_path)}
+    assert {r.gamma for r in runs.values()} == {0.9} and {r.frames for r in runs.values()} == {1000}
+    assert runs["ats"].freeze_tutor and not runs["a2c"].freeze_tutor  # a2c has no tutor
+    assert runs["a2c"].tutor is None and runs["ats"].tutor.endswith("ats-2bed-f1000/checkpoint.pt")
+    assert runs["ts"].out == str(tmp_path / "ts-s0") and runs["ts"].scene == "1bed-01"
+
+
+def test_settings_record_the_summary_keys_and_any_changed_training_setting() -> None:
+    assert list(ExperimentConfig().settings()) == [
+        "frames", "tutor_frames", "seeds", "models", "num_envs", "num_steps", "lr", "shaping",
+        "freeze_tutor", "threshold", "eval_episodes", "jobs", "runs_dir",
+    ]  # fmt: skip
+    settings = ExperimentConfig(train=A2CConfig(frames=300, gamma=0.9)).settings()
+    assert settings["frames"] == settings["tutor_frames"] == 300 and settings["gamma"] == 0.9
+
+
+def test_cli_experiment_options_land_in_the_config(tmp_path: Path, monkeypatch) -> None:
+    """In-process, the experiment replaced: each option sets its field, and the defaults of
+    `vin eval --paper` are `ExperimentConfig`'s."""
+    from typer.testing import CliRunner
+    from vin_doom.cli import app
+
+    from vin_doom.experiments import paper
+
+    seen = {}
+
+    def fake_transfer(pairs, config, out=None, *, say):
+        seen.update(pairs=pairs, config=config, out=out)
+        (tmp_path / "summary.md").write_text("## summary\n")
+        return tmp_path
+
+    monkeypatch.setattr(paper, "transfer", fake_transfer)
+    result = CliRunner().invoke(app, ["eval", "--paper"])
+    assert result.exit_code == 0, result.output
+    assert seen["config"] == ExperimentConfig() and seen["pairs"] == list(paper.PAPER_PAIRS)
+    args = [
+        "eval", "--transfer", "2bed:1bed, 3bed:1bed", "--frames", "1000", "--envs", "1",
+        "--steps", "5", "--freeze-tutor", "--tutor-frames", "2000", "--seeds", "2",
+        "--models", "a2c,ats", "--jobs", "2", "--threshold", "0.7", "--episodes", "7",
+        "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "t"),
+    ]  # fmt: skip
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    train = A2CConfig(frames=1000, num_envs=1, num_steps=5, freeze_tutor=True)
+    assert seen["config"] == ExperimentConfig(
+        train=train, tutor_frames=2000, seeds=2, models=("a2c", "ats"), threshold=0.7,
+        eval_episodes=7, jobs=2, runs_dir=tmp_path / "runs",
+    )  # fmt: skip
+    assert seen["pairs"] == ["2bed:1bed", "3bed:1bed"] and seen["out"] == tmp_path / "t"
+    assert "## summary" in result.output
+
+
+def tiny(runs_dir: Path, num_steps: int = 5, **changes) -> ExperimentConfig:
+    """160 frames a run, one seed, one env worker, one evaluation episode."""
+    train = A2CConfig(frames=160, num_envs=1, num_steps=num_steps)
+    return ExperimentConfig(
+        train=train, tutor_frames=160, seeds=1, eval_episodes=1, runs_dir=runs_dir, **changes
+    )
 
 
 @pytest.mark.engine
 def test_tiny_transfer_writes_every_output_and_reuses_runs(tmp_path: Path) -> None:
-    config = ExperimentConfig(**TINY, runs_dir=tmp_path)
+    config = tiny(tmp_path)
     out = transfer(["2bed:1bed"], config)
     assert out == tmp_path / "transfer-2bed-1bed"
     for name in ("curves.png", "success.png", "summary.md", "summary.json"):
@@ -79,17 +140,17 @@ def test_tiny_transfer_writes_every_output_and_reuses_runs(tmp_path: Path) -> No
 
 @pytest.mark.engine
 def test_run_with_other_settings_in_the_folder_is_refused(tmp_path: Path) -> None:
-    config = ExperimentConfig(**TINY, runs_dir=tmp_path)
+    config = tiny(tmp_path)
     spec = tutor_spec("a2c", ("1bed",), config)
     run_one(spec, config)
-    changed = ExperimentConfig(**{**TINY, "num_steps": 4}, runs_dir=tmp_path)
+    changed = tiny(tmp_path, num_steps=4)
     with pytest.raises(Exception, match="num_steps"):
         run_one(spec, changed)
 
 
 @pytest.mark.engine
 def test_tiny_scratch_two_sets_two_jobs(tmp_path: Path) -> None:
-    config = ExperimentConfig(**{**TINY, "jobs": 2, "models": ("a2c", "ats")}, runs_dir=tmp_path)
+    config = tiny(tmp_path, jobs=2, models=("a2c", "ats"))
     out = scratch(["1bed", "2bed"], config)
     summary = json.loads((out / "summary.json").read_text())
     assert list(summary["panels"]) == ["1bed", "2bed"]

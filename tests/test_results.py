@@ -23,7 +23,9 @@ from vin_doom.experiments.results import (
 )
 
 
-def write_run(folder: Path, frames, reward, success, spl=None, evaluation=None) -> Path:
+def write_run(
+    folder: Path, frames, reward, success, spl=None, evaluation=None, episodes=None
+) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     with (folder / "progress.csv").open("w", newline="") as file:
         writer = csv.DictWriter(file, CSV_FIELDS)
@@ -36,7 +38,7 @@ def write_run(folder: Path, frames, reward, success, spl=None, evaluation=None) 
                 episodic_return=r,
                 success_rate=s,
                 spl=(spl[i] if spl else float(s) / 2),
-                episodes=(i + 1) * 20,
+                episodes=(episodes[i] if episodes else (i + 1) * 20),
             )
             writer.writerow(row)
     if evaluation is not None:
@@ -68,10 +70,8 @@ def test_frames_to_threshold_is_the_first_crossing(tmp_path: Path) -> None:
 
 
 def test_frames_to_threshold_ignores_a_lucky_first_episode(tmp_path: Path) -> None:
-    run = write_run(tmp_path / "r", [10, 20, 30], [0, 0, 0], [1.0, 0.2, 0.9])
-    rows = (run / "progress.csv").read_text().splitlines()
-    rows[1] = rows[1].replace(",20,", ",1,", 1)  # the first row: one episode, a success
-    (run / "progress.csv").write_text("\n".join(rows) + "\n")
+    # The first row: one episode, a success.
+    run = write_run(tmp_path / "r", [10, 20, 30], [0, 0, 0], [1.0, 0.2, 0.9], episodes=[1, 40, 60])
     assert frames_to_threshold(read_curve(run / "progress.csv"), 0.8) == 30
 
 

@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import csv
+from types import SimpleNamespace
 
 import pytest
 import torch
 from conftest import error_lines, vin
+from typer.testing import CliRunner
+
+from vin_doom.agents.config import A2CConfig
 
 
 @pytest.mark.engine
@@ -63,3 +67,38 @@ def test_train_unknown_scene_is_one_error_line(tmp_path):
     assert error_lines(result) == [result.stderr.strip()], result.stderr
     assert "scene 'nosuch' not found" in result.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_train_options_land_in_their_config_fields(monkeypatch, tmp_path):
+    """In-process, the trainer replaced: each option sets its `A2CConfig` field."""
+    from vin_doom.cli import app
+
+    from vin_doom.agents import a2c
+    from vin_doom.build import scenes
+
+    seen = {}
+
+    def fake_train(config, resume=False):
+        seen.update(config=config, resume=resume)
+        return SimpleNamespace(
+            update=1, agent_steps=2, game_frames=8, wall_time=0.0, checkpoint="checkpoint.pt"
+        )
+
+    monkeypatch.setattr(a2c, "train", fake_train)
+    monkeypatch.setattr(scenes, "build_missing", lambda scene: seen.setdefault("built", scene))
+    args = [
+        "train", "--model", "ts", "--envs", "3", "--steps", "7", "--gamma", "0.9",
+        "--no-overlap", "--frame-skip", "2", "--out", str(tmp_path), "--resume",
+    ]  # fmt: skip
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert seen["config"] == A2CConfig(
+        model="ts", num_envs=3, num_steps=7, gamma=0.9, overlap=False, frame_skip=2,
+        out=str(tmp_path),
+    )  # fmt: skip
+    assert type(seen["config"].model) is str  # a choice arrives as its plain name
+    assert seen["resume"] is True and seen["built"] == "1bed"
+    assert "trained 1 updates (2 agent steps, 8 game frames)" in result.output
+    seen.clear()
+    refused = CliRunner().invoke(app, ["train", "--model", "dqn"])
+    assert refused.exit_code == 2 and seen == {}  # a usage error: nothing built or trained

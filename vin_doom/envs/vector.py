@@ -23,10 +23,9 @@ Workers are started with ``forkserver`` by default: the parent may hold
 threads (torch, a running engine) that ``fork`` would copy in an undefined
 state, and ``forkserver`` starts workers from a clean, single-threaded
 process. Each worker imports what its envs need, all workers at once. The fork
-server's preload list is process-wide and left to the application: one that starts
-several vector envs may preload ``vin_doom.envs.vector``, ``vin_doom.envs.wrappers``,
-``vin_doom.envs.scene_set`` and ``vizdoom`` (`multiprocessing.set_forkserver_preload`,
-before the first) so that later workers start with them imported.
+server's preload list is process-wide, so it is left to the application: one that starts
+several vector envs calls `preload_worker_modules` before the first, and later workers
+start with the env modules imported.
 """
 
 from __future__ import annotations
@@ -63,6 +62,21 @@ from gymnasium.vector.utils import (
 from vin_doom.plans.sets import DEFAULT_SCENE
 
 DEFAULT_CONTEXT = "forkserver"
+#: What a worker imports to make and step its envs.
+WORKER_MODULES = (
+    "vin_doom.envs.vector",
+    "vin_doom.envs.scene_set",
+    "vin_doom.envs.wrappers",
+    "vizdoom",
+)
+
+
+def preload_worker_modules() -> None:
+    """Have the fork server import `WORKER_MODULES` once, when it starts. The list is
+    process-wide: for applications (the ``vin`` commands), not for libraries."""
+    multiprocessing.set_forkserver_preload(list(WORKER_MODULES))
+
+
 #: Seconds a worker may take to answer one command (an engine start under load takes a
 #: few); past it the worker counts as hung and the vector env is closed.
 DEFAULT_TIMEOUT = 120.0

@@ -7,7 +7,8 @@ or frozen with ``freeze_tutor``) and A2C from scratch, the baseline. From scratc
 the three agents trained in the set's test maze. A set's maze is its canonical scene
 (``1bed`` -> ``1bed-01``); the paper's test mazes are one per set too.
 
-Choices the paper leaves open (each a field of `ExperimentConfig`):
+Choices the paper leaves open (`vin_doom.experiments.config.ExperimentConfig` holds the
+settings; its ``train`` is the `A2CConfig` every run shares):
 
 - One tutor per model and source, trained with seed 0 and shared by every seed of the target
   runs: the spread over seeds is then the spread of the fine-tuning, not of the tutor.
@@ -17,8 +18,8 @@ Choices the paper leaves open (each a field of `ExperimentConfig`):
 - Each run is evaluated after training on ``eval_episodes`` episodes whose starts come from
   one seed shared by all runs (paired comparison).
 
-Runs go through a process pool of ``jobs`` workers (each run starts its own ``num_envs``
-env workers): ``jobs=1, num_envs=2`` keeps the two cores of a laptop busy with one run.
+Runs go through a process pool of ``jobs`` workers, and each run starts its own
+``num_envs`` env workers: ``jobs * num_envs`` should not exceed the cores.
 Outputs land in the experiment folder: one folder per run (``progress.csv``,
 ``checkpoint.pt``, ``eval.json``), ``curves.png`` (reward) and ``success.png`` (success
 rate), ``summary.json`` and ``summary.md`` (`vin_doom.experiments.results`).
@@ -31,14 +32,15 @@ import dataclasses
 import json
 import multiprocessing
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from vin_doom.agents.a2c import A2CConfig, check_resumable, train
+from vin_doom.agents.a2c import check_resumable, train
 from vin_doom.agents.checkpoint import CHECKPOINT_NAME, load_checkpoint
+from vin_doom.agents.config import A2CConfig
 from vin_doom.agents.evaluate import evaluate
-from vin_doom.envs.scene import list_scenes
+from vin_doom.experiments.config import ExperimentConfig
 from vin_doom.experiments.results import (
     EVAL_NAME,
     plot_panels,
@@ -46,51 +48,14 @@ from vin_doom.experiments.results import (
     summary_markdown,
 )
 from vin_doom.files import write_atomic
+from vin_doom.plans.sets import CANONICAL_SCENES, SETS
 
-MODELS = ("a2c", "ts", "ats")
+#: The models that learn from a tutor trained in the source maze(s).
 TUTORED = ("ts", "ats")
 #: The four transfer pairs of the paper's Fig. 7.
 PAPER_PAIRS = ("2bed:1bed", "2bed:4bed", "3bed:1bed", "3bed:4bed")
-SETS = ("1bed", "2bed", "3bed", "4bed")
 #: Seed of the evaluation episodes' starts, the same for every run.
 EVAL_SEED = 100_000
-
-
-@dataclass
-class ExperimentConfig:
-    """Budget and settings shared by every run of an experiment."""
-
-    frames: int = 500_000
-    tutor_frames: int = 500_000
-    seeds: int = 3
-    models: tuple[str, ...] = MODELS
-    num_envs: int = 2
-    num_steps: int = 20
-    lr: float = 7e-4
-    shaping: float = 1.0
-    freeze_tutor: bool = False
-    threshold: float = 0.5
-    eval_episodes: int = 50
-    jobs: int = 1
-    runs_dir: Path = field(default_factory=lambda: Path("runs"))
-
-    def check(self) -> None:
-        unknown = set(self.models) - set(MODELS)
-        if unknown or not self.models:
-            raise ValueError(f"models must be a non-empty subset of {', '.join(MODELS)}")
-        for name in ("frames", "tutor_frames", "seeds", "num_envs", "num_steps", "jobs"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1")
-        if self.eval_episodes < 0:
-            raise ValueError("eval_episodes must be >= 0")
-        if not 0 < self.threshold <= 1:
-            raise ValueError("threshold must be in (0, 1]")
-
-    def settings(self) -> dict[str, Any]:
-        data = dataclasses.asdict(self)
-        data["models"] = ",".join(self.models)
-        data["runs_dir"] = str(self.runs_dir)
-        return data
 
 
 @dataclass(frozen=True)
@@ -106,17 +71,15 @@ class RunSpec:
     eval_scene: str | None = None
 
     def train_config(self, config: ExperimentConfig) -> A2CConfig:
-        return A2CConfig(
+        """The experiment's shared training settings with this run's own."""
+        return dataclasses.replace(
+            config.train,
             model=self.model,
             scene=self.scene,
             frames=self.frames,
-            num_envs=config.num_envs,
-            num_steps=config.num_steps,
-            lr=config.lr,
-            shaping=config.shaping,
             seed=self.seed,
             tutor=str(self.tutor) if self.tutor else None,
-            freeze_tutor=config.freeze_tutor and self.tutor is not None,
+            freeze_tutor=config.train.freeze_tutor and self.tutor is not None,
             out=str(self.out),
         )
 
@@ -149,7 +112,7 @@ def parse_sets(text: str) -> tuple[str, ...]:
 
 def maze(set_name: str) -> str:
     """The scene a set's experiments run in: its canonical scene (``1bed`` -> ``1bed-01``)."""
-    return list_scenes().get(set_name, f"{set_name}-01")
+    return CANONICAL_SCENES[set_name]
 
 
 def source_scene(sources: Sequence[str]) -> str:
@@ -161,12 +124,13 @@ def source_scene(sources: Sequence[str]) -> str:
 
 
 def tutor_spec(model: str, sources: Sequence[str], config: ExperimentConfig) -> RunSpec:
-    name = f"{model}-{'+'.join(sources)}-f{config.tutor_frames}"
+    """The tutor run of ``model`` in ``sources``: seed 0, cached under ``<runs>/tutors``."""
+    name = f"{model}-{'+'.join(sources)}-f{config.tutor_budget}"
     return RunSpec(
         model=model,
         scene=source_scene(sources),
         seed=0,
-        frames=config.tutor_frames,
+        frames=config.tutor_budget,
         out=config.runs_dir / "tutors" / name,
     )
 
@@ -181,14 +145,17 @@ def transfer_specs(pair: str, config: ExperimentConfig, out: Path) -> list[RunSp
             tutor = tutor_spec(model, sources, config).out / CHECKPOINT_NAME
         for seed in range(config.seeds):
             specs.append(
-                RunSpec(model, maze(target), seed, config.frames, out / f"{model}-s{seed}", tutor)
+                RunSpec(
+                    model, maze(target), seed, config.train.frames, out / f"{model}-s{seed}", tutor
+                )
             )
     return specs
 
 
 def scratch_specs(set_name: str, config: ExperimentConfig, out: Path) -> list[RunSpec]:
+    """The from-scratch runs in one set's maze: every model, every seed."""
     return [
-        RunSpec(model, maze(set_name), seed, config.frames, out / f"{model}-s{seed}")
+        RunSpec(model, maze(set_name), seed, config.train.frames, out / f"{model}-s{seed}")
         for model in config.models
         for seed in range(config.seeds)
     ]
@@ -259,7 +226,7 @@ def _finish(
     extra: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Summaries and figures of finished panels, written into ``out``."""
-    budgets = {name: float(config.frames) for name in panels}
+    budgets = {name: float(config.train.frames) for name in panels}
     runs = {name: _panel_runs(specs) for name, specs in panels.items()}
     summary = {
         "title": title,

@@ -31,13 +31,16 @@ from typing import Any
 
 import numpy as np
 
-PROGRESS_NAME = "progress.csv"
+from vin_doom.agents.progress import PROGRESS_NAME
+
+#: A run's evaluation after training, beside its ``progress.csv``.
 EVAL_NAME = "eval.json"
 #: Points of the common frame grid the seeds' curves are interpolated on.
 GRID_POINTS = 200
 #: Finished episodes before a success rate counts for `frames_to_threshold` (one lucky
 #: first episode is a success rate of 1).
 MIN_EPISODES = 20
+#: How figures and tables name the models (`vin_doom.agents.config.MODELS`).
 MODEL_LABELS = {"a2c": "A2C", "ts": "TS", "ats": "ATS"}
 MODEL_COLOURS = {"a2c": "tab:blue", "ts": "tab:green", "ats": "tab:red"}
 
@@ -106,7 +109,7 @@ def reward_auc(curve: Curve, budget: float) -> float:
         return float("nan")
     values[~known & (grid < grid[known][0])] = values[known][0]
     values = np.where(np.isfinite(values), values, values[known][-1])
-    return float(np.sum((values[1:] + values[:-1]) / 2 * np.diff(grid)) / budget)
+    return float(np.trapezoid(values, grid) / budget)
 
 
 def run_metrics(run_dir: Path, budget: float, threshold: float) -> dict[str, Any]:

@@ -1,0 +1,214 @@
+"""``vin eval``: evaluate a checkpoint in a scene or a scene set, or run an experiment.
+
+The experiments' options are fields of `ExperimentConfig` and of the `A2CConfig` it holds
+for every run (`EXPERIMENT`, `TRAINING`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from vin_doom.agents.config import A2CConfig
+from vin_doom.experiments.config import EVAL_EPISODES, ExperimentConfig
+from vin_doom.plans.sets import DEFAULT_SCENE, SETS
+
+from .common import fail, one_line_errors, say
+from .settings import Settings, help_of, opt, with_settings
+from .train import OPTIONS
+
+PANEL = "Experiments"
+DEFAULTS = ExperimentConfig()
+#: ``--models`` as typed: comma-separated.
+MODELS = ",".join(DEFAULTS.models)
+#: The training settings an experiment's runs share that ``vin eval`` sets.
+TRAINING = Settings(
+    A2CConfig,
+    OPTIONS,
+    fields=("frames", "num_envs", "num_steps", "freeze_tutor"),
+    defaults=DEFAULTS.train,
+    panel=PANEL,
+)
+EXPERIMENT = Settings(
+    ExperimentConfig,
+    {
+        "tutor_frames": opt(min=1, show_default=False),
+        "seeds": opt(min=1),
+        "jobs": opt(min=1),
+        "runs_dir": opt("--runs"),
+    },
+    fields=("tutor_frames", "seeds", "threshold", "jobs", "runs_dir"),
+    panel=PANEL,
+)
+Experiment = functools.partial(typer.Option, show_default=False, rich_help_panel=PANEL)
+Checkpoint = Annotated[
+    Path | None, typer.Option(help="Checkpoint to evaluate (checkpoint.pt).", show_default=False)
+]
+Scene = Annotated[
+    str | None,
+    typer.Option(help=f"Scene to evaluate in (default {DEFAULT_SCENE}).", show_default=False),
+]
+Scenes = Annotated[
+    str | None,
+    typer.Option(
+        help="Scene set (4bed-1*, 1bed-01,1bed-02): a row per scene and all pooled.",
+        show_default=False,
+    ),
+]
+Episodes = Annotated[
+    int,
+    typer.Option(
+        help="Episodes, per scene with --scenes (seeds seed ... seed+n-1); with an experiment, "
+        "per run after training.",
+        min=1,
+    ),
+]
+Seed = Annotated[int, typer.Option(help="Seed of the first episode.")]
+Greedy = Annotated[bool, typer.Option(help="Most probable action instead of sampling.")]
+JsonOut = Annotated[
+    Path | None,
+    typer.Option("--json", help="Also write the result (per episode too) to this JSON file."),
+]
+Transfer = Annotated[
+    str | None,
+    Experiment(
+        help="Transfer experiment SOURCE:TARGET (2bed:1bed, 2bed+3bed:4bed; several "
+        "comma-separated): tutors trained in the source, the agents in the target."
+    ),
+]
+Paper = Annotated[bool, Experiment(help="The four transfer pairs of the paper's Fig. 7.")]
+Scratch = Annotated[
+    str | None,
+    Experiment(help=f"From-scratch experiment in these sets ({','.join(SETS)}: Fig. 6)."),
+]
+Models = Annotated[str, Experiment(help=help_of(ExperimentConfig, "models"), show_default=True)]
+Out = Annotated[
+    Path | None,
+    Experiment(help="Experiment folder (default runs/transfer-2bed-1bed, runs/scratch-...)."),
+]
+
+
+@with_settings(TRAINING, EXPERIMENT, after="models")
+def eval_command(
+    checkpoint: Checkpoint = None,
+    scene: Scene = None,
+    scenes: Scenes = None,
+    episodes: Episodes = EVAL_EPISODES,
+    seed: Seed = 0,
+    greedy: Greedy = False,
+    json_out: JsonOut = None,
+    transfer: Transfer = None,
+    paper: Paper = False,
+    scratch: Scratch = None,
+    models: Models = MODELS,
+    out: Out = None,
+    **settings: Any,
+) -> None:
+    """Evaluate a checkpoint (success rate, SPL, reward and episode length with 95% CIs), or
+    run the paper's experiments: --transfer, --paper, --scratch."""
+    experiments = [
+        name
+        for name, given in (("--transfer", transfer), ("--paper", paper), ("--scratch", scratch))
+        if given
+    ]
+    if len(experiments) > 1:
+        fail(f"{' and '.join(experiments)} exclude each other: run one experiment at a time")
+    if experiments:
+        if checkpoint is not None or scenes is not None:
+            fail(f"{experiments[0]} trains its own runs: drop --checkpoint and --scenes")
+        config = ExperimentConfig(
+            train=dataclasses.replace(DEFAULTS.train, **TRAINING.values(settings)),
+            models=tuple(m.strip() for m in models.split(",") if m.strip()),
+            eval_episodes=episodes,
+            **EXPERIMENT.values(settings),
+        )
+        run_experiment(transfer, paper, scratch, config, out)
+    elif checkpoint is None:
+        fail("give --checkpoint CKPT, or run an experiment with --transfer, --paper or --scratch")
+    elif scene is not None and scenes is not None:
+        fail("--scene and --scenes exclude each other: name one scene or one scene set")
+    elif scenes is not None:
+        evaluate_scene_set(checkpoint, scenes, episodes, seed, greedy, json_out)
+    else:
+        evaluate_checkpoint(checkpoint, scene or DEFAULT_SCENE, episodes, seed, greedy, json_out)
+
+
+def evaluate_checkpoint(
+    checkpoint: Path, scene: str, episodes: int, seed: int, greedy: bool, json_out: Path | None
+) -> None:
+    """``--checkpoint [--scene]``: the metrics of ``episodes`` episodes in one scene."""
+    from vin_doom.agents.evaluate import evaluate, format_table
+    from vin_doom.envs.scene import is_scene_set
+
+    if is_scene_set(scene):
+        fail(f"--scene {scene!r} is a scene set; evaluate a set with --scenes")
+    run = functools.partial(evaluate, checkpoint, scene, episodes, seed, greedy=greedy)
+    _evaluate(scene, run, format_table, json_out)
+
+
+def evaluate_scene_set(
+    checkpoint: Path, scenes: str, episodes: int, seed: int, greedy: bool, json_out: Path | None
+) -> None:
+    """``--checkpoint --scenes``: a row per scene of the set, and one of them all pooled."""
+    from vin_doom.agents.evaluate import evaluate_scenes, format_scene_table
+
+    run = functools.partial(evaluate_scenes, checkpoint, scenes, episodes, seed, greedy=greedy)
+    _evaluate(scenes, run, format_scene_table, json_out)
+
+
+def run_experiment(
+    transfer: str | None,
+    paper: bool,
+    scratch: str | None,
+    config: ExperimentConfig,
+    out: Path | None,
+) -> None:
+    """``--transfer``, ``--paper`` or ``--scratch``: train (or reuse) and evaluate every run,
+    then print the summary."""
+    from vin_doom.agents.checkpoint import CheckpointError
+    from vin_doom.envs.vector import preload_worker_modules
+    from vin_doom.experiments import paper as experiments
+
+    preload_worker_modules()  # every run of the experiment starts a vector env
+    with one_line_errors(CheckpointError):
+        if scratch:
+            folder = experiments.scratch(experiments.parse_sets(scratch), config, out, say=say)
+        else:
+            pairs = (
+                list(experiments.PAPER_PAIRS)
+                if paper
+                else [pair.strip() for pair in (transfer or "").split(",")]
+            )
+            folder = experiments.transfer(pairs, config, out, say=say)
+    typer.echo((folder / "summary.md").read_text())
+    say(f"wrote {folder}/summary.md, summary.json, curves.png, success.png")
+
+
+def _evaluate(
+    scenes: str,
+    run: Callable[[], dict[str, Any]],
+    table: Callable[[dict[str, Any]], list[str]],
+    json_out: Path | None,
+) -> None:
+    """Build what ``scenes`` lacks, ``run`` the evaluation, print its ``table``, write JSON."""
+    from vin_doom.agents.checkpoint import CheckpointError
+    from vin_doom.agents.evaluate import to_json
+    from vin_doom.build.scenes import build_missing
+    from vin_doom.files import write_atomic
+
+    if json_out is not None and not json_out.parent.is_dir():
+        fail(f"--json {json_out}: no folder {json_out.parent}")  # before, not after, the work
+    with one_line_errors(CheckpointError):
+        build_missing(scenes)  # once, before any episode
+        result = run()
+    for line in table(result):
+        typer.echo(line)
+    if json_out is not None:
+        with one_line_errors(OSError, prefix=f"--json {json_out}: "):
+            write_atomic(json_out, to_json(result))
+        say(f"wrote {json_out}")

@@ -1,0 +1,33 @@
+"""``vin inspect``: what the converter understood of one plan."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from vin_doom.plans.plan import DEFAULT_UNITS_PER_M
+
+from .common import PxPerM, UnitsPerM, one_line_errors
+
+
+def inspect(
+    plan: Annotated[Path, typer.Argument(help="A floor-plan image or .txt grid.")],
+    mask_out: Annotated[
+        Path | None,
+        typer.Option(
+            help="Write the navigable mask here (PNG, plan resolution, white = navigable)."
+        ),
+    ] = None,
+    units_per_m: UnitsPerM = DEFAULT_UNITS_PER_M,
+    px_per_m: PxPerM = None,
+) -> None:
+    """Show what the converter understood of PLAN: scale, navigable area, pockets, goal."""
+    from vin_doom.build.inspection import inspect_plan
+
+    # PlanError and I/O errors alike end in one line naming the plan.
+    with one_line_errors(Exception, prefix=f"{plan}: "):
+        report = inspect_plan(plan, units_per_m=units_per_m, px_per_m=px_per_m, mask_out=mask_out)
+    for line in report:
+        typer.echo(line)
