@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 from vin_doom.build.scenes import BuildOptions, build_folder, find_plans
+from vin_doom.data import SHIPPED_PLANS
 from vin_doom.doom.engine import Engine
 
 
@@ -41,7 +42,7 @@ def engine_baseline(out: Path, scenes: list[str]) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--plans", type=Path, default=Path("plans"))
+    parser.add_argument("--plans", type=Path, default=SHIPPED_PLANS)
     parser.add_argument("--limit", type=int, default=0, help="only the first N plans")
     args = parser.parse_args()
     plans = find_plans(args.plans)[: args.limit or None]

@@ -8,6 +8,7 @@ the top of a module. pyproject's import-linter contract states the same layers f
 from __future__ import annotations
 
 import ast
+import subprocess
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -186,3 +187,26 @@ def test_pyproject_lists_every_package():
     config = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
     packages = {m for m, p in MODULES.items() if p.name == "__init__.py"}
     assert packages == set(config["packages"])
+
+
+def test_the_readme_layout_names_every_stage_folder():
+    layout = (REPO / "README.md").read_text().split("## Layout", 1)[1].split("\n## ", 1)[0]
+    folders = ["cli/"] + [
+        f"vin_doom/{stage}/" for layer in LAYERS for stage in layer if stage not in ("cli", "files")
+    ]
+    assert [f for f in folders if f"`{f}" not in layout] == []
+    stages = {
+        p.name for p in (REPO / "vin_doom").iterdir() if p.is_dir() and p.name != "__pycache__"
+    }
+    assert stages == {stage for layer in LAYERS for stage in layer} - {"cli", "files"}
+
+
+def test_the_top_level_is_the_project_cards():
+    tracked = subprocess.run(
+        ["git", "ls-files"], cwd=REPO, capture_output=True, text=True, check=False
+    )
+    if tracked.returncode != 0:
+        pytest.skip(f"not a git checkout: {tracked.stderr.strip()}")
+    top = {line.split("/", 1)[0] for line in tracked.stdout.splitlines()}
+    card = {"pyproject.toml", "vin_doom", "wads", "plans", "cli", "tests", "LICENSE"}
+    assert top == card | {"benchmarks", "docs", "README.md", ".ci", ".gitignore"}

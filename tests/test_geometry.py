@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -26,8 +24,7 @@ from vin_doom.world.grid import remove_diagonal_contacts
 
 CELL = 8
 MAX_SIDE = 24
-SPEED_SIDE = 300
-SPEED_BUDGET_S = 0.5
+LARGE_SIDE = 300
 
 
 def parse(text: str) -> np.ndarray:
@@ -311,13 +308,11 @@ def test_point_in_free_region_even_odd() -> None:
     assert not point_in_free_region([], 0, 0)
 
 
-def test_rooms_grid_is_fast_and_valid() -> None:
-    free = random_rooms(SPEED_SIDE, seed=0)
-    start = time.perf_counter()
+def test_a_large_rooms_grid_gives_valid_loops() -> None:
+    # How long this takes is benchmarks/build_wads.py's business, not a test's.
+    free = random_rooms(LARGE_SIDE, seed=0)
     loops = wall_loops(free, CELL)
     validate_loops(loops)
-    elapsed = time.perf_counter() - start
-    assert elapsed < SPEED_BUDGET_S, f"{elapsed:.3f} s for a {SPEED_SIDE}x{SPEED_SIDE} grid"
     assert diagonal_edges(loops)  # the bay windows were straightened
     area = sum(signed_area(loop) for loop in loops)
     assert area == pytest.approx(-free.sum() * CELL**2, rel=0.01)
