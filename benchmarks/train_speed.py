@@ -34,10 +34,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from vin_doom.agents.a2c import train
 from vin_doom.agents.config import A2CConfig
 from vin_doom.agents.models import make_model
 from vin_doom.agents.progress import PROGRESS_NAME
+from vin_doom.agents.trainer import train
 from vin_doom.envs.vector import make_vector_env, preload_worker_modules
 from vin_doom.envs.wrappers import make_training_env
 

@@ -6,29 +6,46 @@ from typing import Annotated, Any
 
 import typer
 
-from vin_doom.agents.config import MODELS, PRECISIONS, A2CConfig
+from vin_doom.agents.config import ALGOS, MODELS, PRECISIONS, A2CConfig
 
 from .common import one_line_errors, say
 from .settings import Settings, opt, with_settings
 
 #: The help panel of the hyperparameters rarely changed (after the everyday options).
 TUNING = "Hyperparameters"
+#: The options in `TUNING`: PPO's among them, and those that count something (at least 1).
+TUNED = (
+    "gamma",
+    "anneal_lr",
+    "adam_eps",
+    "ent_coef",
+    "vf_coef",
+    "max_grad_norm",
+    "gae_lambda",
+    "clip_coef",
+    "clip_vloss",
+    "target_kl",
+)
+TUNED_COUNTS = (
+    "update_epochs",
+    "num_minibatches",
+    "frame_skip",
+    "frame_size",
+    "stack",
+    "torch_threads",
+    "log_every",
+)
 #: Where an `A2CConfig` field's option differs from ``--field-name``, is bounded or tuning.
 OPTIONS = {
     "model": opt(choices=MODELS),
+    "algo": opt(choices=ALGOS),
     "precision": opt(choices=PRECISIONS),
     "frames": opt(min=1),
     "num_envs": opt("--envs", min=1),
     "num_steps": opt("--steps", min=1),
     "checkpoint_every": opt(min=1),
-    **{
-        name: opt(rich_help_panel=TUNING)
-        for name in ("gamma", "adam_eps", "ent_coef", "vf_coef", "max_grad_norm")
-    },
-    **{
-        name: opt(min=1, rich_help_panel=TUNING)
-        for name in ("frame_skip", "frame_size", "stack", "torch_threads", "log_every")
-    },
+    **{name: opt(rich_help_panel=TUNING) for name in TUNED},
+    **{name: opt(min=1, rich_help_panel=TUNING) for name in TUNED_COUNTS},
 }
 #: Every field of `A2CConfig` is an option of ``vin train``.
 TRAINING = Settings(A2CConfig, OPTIONS)
@@ -39,9 +56,10 @@ def train(
     resume: Annotated[bool, typer.Option(help="Continue the checkpoint in --out.")] = False,
     **settings: Any,
 ) -> None:
-    """Train an A2C, TS or ATS agent; checkpoint.pt and progress.csv go to --out."""
-    from vin_doom.agents.a2c import train as run_training
+    """Train an A2C, TS or ATS agent with A2C or PPO; checkpoint.pt and progress.csv go to
+    --out."""
     from vin_doom.agents.checkpoint import CheckpointError
+    from vin_doom.agents.trainer import train as run_training
     from vin_doom.build.scenes import build_missing
     from vin_doom.envs.vector import preload_worker_modules
 

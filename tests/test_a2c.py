@@ -13,7 +13,7 @@ from gymnasium import spaces
 from gymnasium.vector import SyncVectorEnv
 from gymnasium.wrappers import RecordEpisodeStatistics
 
-from vin_doom.agents.a2c import _normalized, n_step_returns, train
+from vin_doom.agents.a2c import _normalized, n_step_returns
 from vin_doom.agents.checkpoint import (
     CHECKPOINT_NAME,
     CheckpointError,
@@ -22,6 +22,7 @@ from vin_doom.agents.checkpoint import (
 )
 from vin_doom.agents.config import A2CConfig
 from vin_doom.agents.evaluate import evaluate, wilson_interval
+from vin_doom.agents.trainer import train
 
 LENGTH = 6  # corridor cells; the goal is the last one
 MAX_STEPS = 12

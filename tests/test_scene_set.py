@@ -183,7 +183,7 @@ def test_train_on_a_set_then_eval_each_scene(in_tmp_cwd, monkeypatch):
     from vin_doom.cli import app
 
     from vin_doom.agents import evaluate as evaluate_module
-    from vin_doom.agents.a2c import train
+    from vin_doom.agents.trainer import train
     from vin_doom.envs.vector import make_vector_env
     from vin_doom.envs.wrappers import make_training_env
 

@@ -73,7 +73,7 @@ def test_train_options_land_in_their_config_fields(monkeypatch, tmp_path):
     """In-process, the trainer replaced: each option sets its `A2CConfig` field."""
     from vin_doom.cli import app
 
-    from vin_doom.agents import a2c
+    from vin_doom.agents import trainer
     from vin_doom.build import scenes
 
     seen = {}
@@ -84,7 +84,7 @@ def test_train_options_land_in_their_config_fields(monkeypatch, tmp_path):
             update=1, agent_steps=2, game_frames=8, wall_time=0.0, checkpoint="checkpoint.pt"
         )
 
-    monkeypatch.setattr(a2c, "train", fake_train)
+    monkeypatch.setattr(trainer, "train", fake_train)
     monkeypatch.setattr(scenes, "build_missing", lambda scene: seen.setdefault("built", scene))
     args = [
         "train", "--model", "ts", "--envs", "3", "--steps", "7", "--gamma", "0.9",
@@ -102,3 +102,45 @@ def test_train_options_land_in_their_config_fields(monkeypatch, tmp_path):
     seen.clear()
     refused = CliRunner().invoke(app, ["train", "--model", "dqn"])
     assert refused.exit_code == 2 and seen == {}  # a usage error: nothing built or trained
+
+
+def test_train_algo_ppo_takes_ppo_s_defaults_and_explicit_values_win(monkeypatch, tmp_path):
+    """In-process, the trainer replaced: ``--algo ppo`` leaves the per-algorithm settings to
+    PPO's defaults, and an option given wins over them."""
+    from vin_doom.cli import app
+
+    from vin_doom.agents import trainer
+    from vin_doom.agents.config import ALGO_DEFAULTS
+    from vin_doom.build import scenes
+
+    seen = []
+
+    def fake_train(config, resume=False):
+        seen.append(config)
+        return SimpleNamespace(
+            update=1, agent_steps=2, game_frames=8, wall_time=0.0, checkpoint="checkpoint.pt"
+        )
+
+    monkeypatch.setattr(trainer, "train", fake_train)
+    monkeypatch.setattr(scenes, "build_missing", lambda scene: None)
+    out = ["--out", str(tmp_path)]
+    for args in (["--algo", "ppo"], ["--algo", "ppo", "--lr", "1e-3", "--envs", "3"], []):
+        result = CliRunner().invoke(app, ["train", *args, *out])
+        assert result.exit_code == 0, result.output
+    ppo, explicit, a2c = (config.resolved() for config in seen)
+    assert ppo.algo == "ppo" and type(ppo.algo) is str
+    assert {name: getattr(ppo, name) for name in ALGO_DEFAULTS["ppo"]} == ALGO_DEFAULTS["ppo"]
+    assert (ppo.lr, ppo.num_envs, ppo.num_steps) == (2.5e-4, 8, 128)
+    assert (explicit.lr, explicit.num_envs, explicit.num_steps) == (1e-3, 3, 128)
+    assert (a2c.algo, a2c.lr, a2c.num_envs, a2c.num_steps) == ("a2c", 7e-4, 2, 20)
+    ppo_args = [
+        "--algo", "ppo", "--gae-lambda", "0.9", "--clip-coef", "0.2", "--update-epochs", "3",
+        "--num-minibatches", "2", "--no-clip-vloss", "--target-kl", "0.02", "--no-anneal-lr",
+    ]  # fmt: skip
+    assert CliRunner().invoke(app, ["train", *ppo_args, *out]).exit_code == 0
+    assert seen[-1] == A2CConfig(
+        algo="ppo", gae_lambda=0.9, clip_coef=0.2, update_epochs=3, num_minibatches=2,
+        clip_vloss=False, target_kl=0.02, anneal_lr=False, out=str(tmp_path),
+    )  # fmt: skip
+    assert CliRunner().invoke(app, ["train", "--algo", "dqn"]).exit_code == 2
+    assert CliRunner().invoke(app, ["train", "--update-epochs", "0"]).exit_code == 2

@@ -1,5 +1,5 @@
 """Agents of "Fast Transfer Navigation for Autonomous Robots": A2C, tutor-student (TS) and
-attention-based tutor-student (ATS) actor-critic networks, and their A2C trainer.
+attention-based tutor-student (ATS) actor-critic networks, and their trainer (A2C or PPO).
 
 The networks load on first use (PEP 562), so that importing `vin_doom.agents.config` (the
 command line's option source) does not import torch.
@@ -10,7 +10,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from vin_doom.agents.config import MODELS, PRECISIONS, A2CConfig
+from vin_doom.agents.config import ALGOS, MODELS, PRECISIONS, A2CConfig
 
 _FROM_MODELS = (
     "MODEL_CLASSES",
@@ -25,7 +25,7 @@ _FROM_MODELS = (
     "make_model",
 )
 
-__all__ = ["MODELS", "PRECISIONS", "A2CConfig", *_FROM_MODELS]
+__all__ = ["ALGOS", "MODELS", "PRECISIONS", "A2CConfig", *_FROM_MODELS]
 
 
 def __getattr__(name: str) -> Any:

@@ -5,7 +5,8 @@ A checkpoint is one dict of tensors and primitives (no pickled custom objects):
 - ``format``, ``version``: what this file is (`FORMAT`, `VERSION`).
 - ``model``: the model's name (``a2c``, ``ts``, ``ats``); ``model_state``: its ``state_dict``.
 - ``optimizer_state``: the Adam ``state_dict``.
-- ``config``: the `A2CConfig` as a dict of primitives (paths as strings).
+- ``config``: the `A2CConfig` as a dict of primitives (paths as strings), its per-algorithm
+  defaults resolved (`A2CConfig.as_dict`).
 - ``update``, ``agent_steps``, ``game_frames``, ``wall_time``, ``episodes``: progress so far.
 - ``rng``: torch, NumPy and Python RNG states (`rng_state`).
 - ``recent_episodes``: the episode statistics window of the progress log.

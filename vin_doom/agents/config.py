@@ -2,6 +2,12 @@
 
 No torch here: the command line builds ``vin train``'s options from `A2CConfig`'s fields and
 their ``metadata["help"]``, and ``vin --help`` must stay fast.
+
+Per-algorithm defaults. A setting whose good value depends on the algorithm (`ALGO_DEFAULTS`:
+the learning rate, the rollout's shape, ...) defaults to None, "the algorithm's default";
+`A2CConfig.resolved` fills it in. `A2CConfig.check`, the counts (`A2CConfig.num_updates`) and
+`A2CConfig.as_dict` (what a checkpoint stores) see the resolved values, and so does the
+training loop, which resolves its config first. An explicit value always wins.
 """
 
 from __future__ import annotations
@@ -21,6 +27,35 @@ MODELS = ("a2c", "ts", "ats")
 MODEL_PRECISIONS = ("fp32", "bf16")
 #: What a config may ask for; ``auto`` is bf16 where the CPU has native bfloat16.
 PRECISIONS = ("auto", *MODEL_PRECISIONS)
+#: Training algorithms: synchronous advantage actor-critic, proximal policy optimisation.
+ALGOS = ("a2c", "ppo")
+#: The one source of the settings whose default is the algorithm's (the fields are None
+#: until `A2CConfig.resolved`). A2C's are this repository's; PPO's are CleanRL's Atari PPO.
+ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
+    "a2c": {
+        "num_envs": 2,
+        "num_steps": 20,
+        "lr": 7e-4,
+        "anneal_lr": False,
+        "normalize_advantages": False,
+    },
+    "ppo": {
+        "num_envs": 8,
+        "num_steps": 128,
+        "lr": 2.5e-4,
+        "anneal_lr": True,
+        "normalize_advantages": True,
+    },
+}
+#: The settings only PPO reads.
+PPO_FIELDS = (
+    "gae_lambda",
+    "clip_coef",
+    "update_epochs",
+    "num_minibatches",
+    "clip_vloss",
+    "target_kl",
+)
 
 
 def choices(names: tuple[str, ...]) -> str:
@@ -32,32 +67,69 @@ def _help(default: Any, text: str) -> Any:
     return field(default=default, metadata={"help": text})
 
 
+def _shown(value: Any) -> str:
+    """A default as help text writes it: 7e-4, 2.5e-4, 128, on/off."""
+    if isinstance(value, bool):
+        return "on" if value else "off"
+    if isinstance(value, float) and 0 < abs(value) < 1e-2:
+        mantissa, exponent = f"{value:.3e}".split("e")
+        return f"{mantissa.rstrip('0').rstrip('.')}e{int(exponent)}"
+    return str(value)
+
+
+def _per_algo(name: str, text: str) -> Any:
+    """A field defaulting to None, "its algorithm's default" (`ALGO_DEFAULTS`), which the
+    help text lists."""
+    shown = ", ".join(f"{algo} {_shown(values[name])}" for algo, values in ALGO_DEFAULTS.items())
+    return field(default=None, metadata={"help": f"{text} Default: {shown}."})
+
+
 @dataclass
 class A2CConfig:
-    """Hyperparameters of one training run; each field's ``metadata["help"]`` says what it is."""
+    """Hyperparameters of one training run, A2C or PPO (the name is older than PPO); each
+    field's ``metadata["help"]`` says what it is."""
 
     model: str = _help("ats", "Agent: a2c, ts (tutor-student) or ats (attention tutor-student).")
+    algo: str = _help(
+        "a2c", "Training algorithm: a2c (n-step returns) or ppo (GAE, clipped surrogate)."
+    )
     scene: str = _help("1bed", "Scene to train in: a canonical scene (1bed) or a plan (4bed-07).")
     frames: int = _help(
         1_000_000, "Budget in game frames (= agent steps x frame skip, summed over envs)."
     )
-    num_envs: int = _help(2, "Parallel envs (spread over one worker process per core).")
-    num_steps: int = _help(
-        20,
-        "n of the n-step rollout per env and update (the A2C paper uses 5; longer rollouts "
-        "mean fewer updates per frame, which a CPU learner needs to keep up with the envs).",
+    num_envs: int | None = _per_algo(
+        "num_envs", "Parallel envs (spread over one worker process per core)."
+    )
+    num_steps: int | None = _per_algo(
+        "num_steps",
+        "Steps per env and rollout, one rollout per update (A2C: the n of its n-step returns; "
+        "the A2C paper uses 5, and longer rollouts mean fewer updates per frame, which a CPU "
+        "learner needs to keep up with the envs).",
     )
     gamma: float = _help(0.99, "Discount factor.")
-    normalize_advantages: bool = _help(
-        False,
-        "Standardise the advantages of each update (mean 0, std 1 over its valid steps), "
-        "as PPO implementations do.",
+    normalize_advantages: bool | None = _per_algo(
+        "normalize_advantages",
+        "Standardise the advantages (mean 0, std 1 over the valid steps): of each update "
+        "(a2c), of each minibatch (ppo).",
     )
-    lr: float = _help(7e-4, "Adam learning rate.")
+    lr: float | None = _per_algo("lr", "Adam learning rate.")
+    anneal_lr: bool | None = _per_algo(
+        "anneal_lr", "Decay the learning rate linearly to 0 over the run's updates."
+    )
     adam_eps: float = _help(1e-5, "Adam epsilon.")
     ent_coef: float = _help(0.01, "Entropy bonus weight.")
     vf_coef: float = _help(0.5, "Value loss weight.")
     max_grad_norm: float = _help(0.5, "Gradient norm clip.")
+    gae_lambda: float = _help(0.95, "PPO: lambda of the generalised advantage estimate (GAE).")
+    clip_coef: float = _help(
+        0.1, "PPO: clip range of the probability ratio (and of the value change)."
+    )
+    update_epochs: int = _help(4, "PPO: passes over each rollout per update.")
+    num_minibatches: int = _help(4, "PPO: minibatches each pass splits the rollout into.")
+    clip_vloss: bool = _help(True, "PPO: clip the value loss around the rollout's values.")
+    target_kl: float | None = _help(
+        None, "PPO: end an update's passes once the approximate KL exceeds this (default off)."
+    )
     frame_skip: int = _help(4, "Game frames (tics) per agent step.")
     shaping: float = _help(
         1.0,
@@ -73,7 +145,9 @@ class A2CConfig:
     )
     tutor: str | None = _help(None, "TS/ATS checkpoint whose tutor to load (ts/ats only).")
     freeze_tutor: bool = _help(False, "Keep the tutor's weights fixed (ts/ats only).")
-    out: str | None = _help(None, "Run folder; default runs/<model>-<scene>-s<seed>.")
+    out: str | None = _help(
+        None, "Run folder; default runs/<model>-<scene>-s<seed> (ppo: runs/<model>-ppo-...)."
+    )
     checkpoint_every: int = _help(
         100, "Updates per segment: a checkpoint and an env reset at each segment boundary."
     )
@@ -94,19 +168,34 @@ class A2CConfig:
         """The help text of field ``name`` (for the command line)."""
         return next(f.metadata["help"] for f in dataclasses.fields(cls) if f.name == name)
 
+    @classmethod
+    def default(cls, name: str) -> Any:
+        """The default of field ``name`` (None for a per-algorithm one)."""
+        return next(f.default for f in dataclasses.fields(cls) if f.name == name)
+
+    def resolved(self) -> A2CConfig:
+        """This config with each per-algorithm setting left None set to ``algo``'s default
+        (`ALGO_DEFAULTS`); itself if there is none (an unknown algo is `check`'s to refuse)."""
+        defaults = ALGO_DEFAULTS.get(self.algo, {})
+        missing = {name: value for name, value in defaults.items() if getattr(self, name) is None}
+        return dataclasses.replace(self, **missing) if missing else self
+
     @property
     def run_dir(self) -> Path:
-        """The run folder: ``out``, or ``runs/<model>-<scene>-s<seed>``."""
+        """The run folder: ``out``, or ``runs/<model>[-<algo>]-<scene>-s<seed>``."""
         if self.out:
             return Path(self.out)
         # A scene set's pattern makes a poor folder name: 4bed-* -> 4bed-all, a,b -> a+b.
         scene = re.sub(r"[^\w.+-]+", "_", self.scene.replace("*", "all").replace(",", "+"))
-        return Path("runs") / f"{self.model}-{scene}-s{self.seed}"
+        # a2c runs keep the folder names they had before there was another algorithm.
+        algo = "" if self.algo == "a2c" else f"-{self.algo}"
+        return Path("runs") / f"{self.model}{algo}-{scene}-s{self.seed}"
 
     @property
     def steps_per_update(self) -> int:
         """Agent steps per update."""
-        return self.num_steps * self.num_envs
+        resolved = self.resolved()
+        return resolved.num_steps * resolved.num_envs
 
     @property
     def frames_per_update(self) -> int:
@@ -118,10 +207,21 @@ class A2CConfig:
         """Updates to reach ``frames`` (rounded up)."""
         return math.ceil(self.frames / self.frames_per_update)
 
+    def learning_rate(self, update: int) -> float:
+        """The learning rate of update ``update`` (from 0): ``lr``, or with ``anneal_lr``
+        CleanRL's ``lr * (1 - update / num_updates)``; a function of the index alone, so a
+        resumed run sets the rates the uninterrupted one did."""
+        resolved = self.resolved()
+        lr = float(resolved.lr)
+        return lr * (1.0 - update / resolved.num_updates) if resolved.anneal_lr else lr
+
     def check(self) -> None:
         """Raise ValueError for settings that cannot train."""
         if self.model not in MODELS:
             raise ValueError(f"unknown model {self.model!r}; choose {choices(MODELS)}")
+        if self.algo not in ALGOS:
+            raise ValueError(f"unknown algo {self.algo!r}; choose {choices(ALGOS)}")
+        resolved = self.resolved()
         for name in (
             "frames",
             "num_envs",
@@ -130,9 +230,13 @@ class A2CConfig:
             "frame_size",
             "stack",
             "torch_threads",
+            "update_epochs",
+            "num_minibatches",
         ):
-            if getattr(self, name) < 1:
+            if getattr(resolved, name) < 1:
                 raise ValueError(f"{name} must be >= 1")
+        if not 0 <= self.gae_lambda <= 1:
+            raise ValueError("gae_lambda must be in [0, 1]")
         if self.checkpoint_every < 1 or self.log_every < 1:
             raise ValueError("checkpoint_every and log_every must be >= 1")
         if self.precision not in PRECISIONS:
@@ -148,5 +252,6 @@ class A2CConfig:
                 raise ValueError(f"scene set {self.scene!r}: {error}") from None
 
     def as_dict(self) -> dict[str, Any]:
-        """The fields as a dict of primitives (what a checkpoint stores)."""
-        return dataclasses.asdict(self)
+        """The fields, per-algorithm defaults resolved, as a dict of primitives (what a
+        checkpoint stores)."""
+        return dataclasses.asdict(self.resolved())

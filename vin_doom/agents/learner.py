@@ -1,4 +1,4 @@
-"""Who runs the A2C updates: the training loop itself, or a background thread.
+"""Who runs the updates (A2C or PPO): the training loop itself, or a background thread.
 
 Both learners have one interface. `Learner.submit` hands over a rollout and returns the
 losses of the update that finished meanwhile, if one did; `Learner.wait` waits for an update

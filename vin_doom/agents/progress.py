@@ -3,7 +3,9 @@ the log messages on the console.
 
 One row per update (`CSV_FIELDS`): counts, throughput, the statistics of the last
 `RECENT_EPISODES` episodes and the update's losses. Every ``log_every``-th row (and the last)
-goes to ``progress.csv`` and TensorBoard; every row moves the bar.
+goes to ``progress.csv`` and TensorBoard; every row moves the bar. PPO's own statistics
+(`PPO_COLUMNS`) are the last columns, empty in an A2C run's rows and in files older than
+them: readers take columns by name, so every file reads alike.
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ from vin_doom.files import write_atomic
 PROGRESS_NAME = "progress.csv"
 #: Episodes in the window behind the logged return, success rate and SPL.
 RECENT_EPISODES = 100
+#: The columns only a PPO update fills (`vin_doom.agents.ppo.learn`): the last ones.
+PPO_COLUMNS = ("approx_kl", "clipfrac")
 CSV_FIELDS = (
     "update",
     "agent_steps",
@@ -43,6 +47,7 @@ CSV_FIELDS = (
     "value_loss",
     "entropy",
     "grad_norm",
+    *PPO_COLUMNS,
 )
 #: progress.csv column -> TensorBoard tag (the same tags for every agent, CleanRL's).
 TB_TAGS = {
@@ -57,6 +62,8 @@ TB_TAGS = {
     "value_loss": "losses/value_loss",
     "entropy": "losses/entropy",
     "grad_norm": "losses/grad_norm",
+    "approx_kl": "losses/approx_kl",
+    "clipfrac": "losses/clipfrac",
 }
 #: The logger whose messages `log_to_console` shows: this package's.
 PACKAGE_LOGGER = "vin_doom"
@@ -125,10 +132,11 @@ def open_tensorboard(run_dir: Path, config: A2CConfig) -> Any:
 
 
 def log_tensorboard(writer: Any, row: dict[str, float]) -> None:
-    """The row's `TB_TAGS` scalars (NaN ones left out), at its agent step."""
+    """The row's `TB_TAGS` scalars (NaN and missing ones left out), at its agent step."""
     for column, tag in TB_TAGS.items():
-        if not math.isnan(row[column]):
-            writer.add_scalar(tag, row[column], int(row["agent_steps"]))
+        value = row.get(column, math.nan)
+        if not math.isnan(value):
+            writer.add_scalar(tag, value, int(row["agent_steps"]))
 
 
 # -- console ------------------------------------------------------------------------------
@@ -169,7 +177,7 @@ def progress_bar(
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     with Progress(
-        TextColumn(f"[bold]{config.model}[/bold] {config.scene}"),
+        TextColumn(f"[bold]{config.model}[/bold] {config.algo} {config.scene}"),
         BarColumn(),
         MofNCompleteColumn(),
         TextColumn("frames"),

@@ -14,7 +14,7 @@ settings; its ``train`` is the `A2CConfig` every run shares):
   runs: the spread over seeds is then the spread of the fine-tuning, not of the tutor.
 - Tutors are cached under ``<runs>/tutors/<model>-<source>-f<frames>/`` and reused by every
   experiment that needs the same tutor; a run folder that already holds a finished run of
-  the same settings is reused, an unfinished one is resumed (`vin_doom.agents.a2c.train`).
+  the same settings is reused, an unfinished one is resumed (`vin_doom.agents.trainer.train`).
 - Each run is evaluated after training on ``eval_episodes`` episodes whose starts come from
   one seed shared by all runs (paired comparison).
 
@@ -36,10 +36,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from vin_doom.agents.a2c import check_resumable, train
 from vin_doom.agents.checkpoint import CHECKPOINT_NAME, load_checkpoint
 from vin_doom.agents.config import A2CConfig
 from vin_doom.agents.evaluate import evaluate
+from vin_doom.agents.trainer import check_resumable, train
 from vin_doom.experiments.config import ExperimentConfig
 from vin_doom.experiments.results import (
     EVAL_NAME,

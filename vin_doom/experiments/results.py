@@ -1,6 +1,6 @@
 """Reading training runs back: learning curves, the paper's summary metrics, figures, tables.
 
-A run folder holds ``progress.csv`` (written by `vin_doom.agents.a2c.train`) and, once
+A run folder holds ``progress.csv`` (written by `vin_doom.agents.trainer.train`) and, once
 evaluated, ``eval.json`` (`vin_doom.agents.evaluate.evaluate`). This module only reads them:
 it knows nothing of how the runs were made (`vin_doom.experiments.paper` does).
 

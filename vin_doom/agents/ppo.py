@@ -1,0 +1,168 @@
+"""Proximal policy optimisation (PPO): the generalised advantage estimate and the update.
+
+Schulman et al. 2017 (PPO, the clipped surrogate) and 2016 (GAE), as CleanRL's ``ppo_atari``
+does them. The two functions the training loop (`vin_doom.agents.trainer`) asks of an
+algorithm: `estimate` (GAE advantages, their returns, and each epoch's minibatch order) and
+`learn` (``update_epochs`` passes of ``num_minibatches`` Adam steps over the rollout).
+
+Autoreset (the trainer's module docstring): an invalid step is no sample of any minibatch and
+gets advantage 0; no advantage flows across an episode's end; a truncated step bootstraps
+from the value of the final observation, a terminated one from zero.
+
+Overlap (`vin_doom.agents.learner.ThreadedLearner`): the rollout comes from a policy one
+update behind the learner's. The probability ratio is taken against the log-probabilities of
+the policy that acted, so the clip bounds the step away from that policy, as PPO's objective
+asks; the first minibatch's ratio is then not 1.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from vin_doom.agents.config import A2CConfig
+from vin_doom.agents.models import ActorCritic
+from vin_doom.agents.rollout import Rollout
+
+
+def gae(
+    rewards: torch.Tensor,
+    values: torch.Tensor,
+    terminated: torch.Tensor,
+    truncated: torch.Tensor,
+    valid: torch.Tensor,
+    next_value: torch.Tensor,
+    gamma: float,
+    gae_lambda: float,
+) -> torch.Tensor:
+    """GAE advantages of a ``(num_steps, num_envs)`` rollout, bootstrapped from ``next_value``
+    (the value of the observation after the last step).
+
+    ``delta_t = r_t + gamma * V_next * (1 - terminated_t) - V_t`` with ``V_next`` the value of
+    the observation after step ``t`` (``values[t + 1]``, or ``next_value`` at the rollout's
+    end; after a truncated step that is the final observation's), and
+    ``A_t = delta_t + gamma * lambda * (1 - done_t) * A_{t+1}``. An invalid (autoreset) step
+    gets 0; the step before it always ended, so nothing crosses it.
+    """
+    advantages = torch.zeros_like(rewards)
+    future = torch.zeros_like(next_value)  # A_{t+1}
+    for t in reversed(range(rewards.shape[0])):
+        value_after = next_value if t == rewards.shape[0] - 1 else values[t + 1]
+        going_on = (~terminated[t]).float()
+        delta = rewards[t] + gamma * value_after * going_on - values[t]
+        not_done = (~(terminated[t] | truncated[t])).float()
+        future = delta + gamma * gae_lambda * not_done * future
+        future = torch.where(valid[t], future, torch.zeros_like(future))
+        advantages[t] = future
+    return advantages
+
+
+def epoch_orders(valid: torch.Tensor, epochs: int) -> torch.Tensor:
+    """``(epochs, valid steps)`` indices into ``valid.flatten()``: each row a fresh random
+    permutation of the valid steps, drawn from torch's global generator."""
+    flat = valid.flatten()
+    rows = []
+    for _ in range(epochs):
+        permutation = torch.randperm(flat.numel())
+        rows.append(permutation[flat[permutation]])
+    return torch.stack(rows)
+
+
+def minibatches(order: torch.Tensor, num_minibatches: int) -> list[torch.Tensor]:
+    """One epoch's ``order`` cut into ``num_minibatches`` nearly equal minibatches (fewer,
+    none empty, when there are fewer valid steps)."""
+    return [indices for indices in order.tensor_split(num_minibatches) if len(indices)]
+
+
+def estimate(rollout: Rollout, next_value: torch.Tensor, config: A2CConfig) -> None:
+    """Fill ``rollout.advantages`` (`gae`), ``rollout.returns`` (advantages + values: the
+    value targets) and ``rollout.order`` (`epoch_orders`).
+
+    Runs in the loop's thread: the permutations then come from torch's global generator at
+    the same point of its stream, which the checkpoint saves, in every run of a seed, resumed
+    or not; drawn in the learner's thread they would interleave with the action sampling.
+    """
+    rollout.advantages = gae(
+        rollout.rewards,
+        rollout.values,
+        rollout.terminated,
+        rollout.truncated,
+        rollout.valid,
+        next_value,
+        config.gamma,
+        config.gae_lambda,
+    )
+    rollout.returns = rollout.advantages + rollout.values
+    rollout.order = epoch_orders(rollout.valid, config.update_epochs)
+
+
+def learn(
+    model: ActorCritic,
+    optimizer: torch.optim.Optimizer,
+    params: list[nn.Parameter],
+    rollout: Rollout,
+    config: A2CConfig,
+) -> dict[str, float]:
+    """One PPO update on ``rollout`` (its advantages estimated): for each epoch's order, an
+    Adam step per minibatch; the epochs end early once the last minibatch's approximate KL
+    exceeds ``target_kl``. Returns the losses averaged over the minibatches."""
+    batch = {
+        name: getattr(rollout, name).flatten(0, 1)
+        for name in ("obs", "actions", "log_probs", "values", "advantages", "returns")
+    }
+    stats: list[dict[str, float]] = []
+    for order in rollout.order:
+        for indices in minibatches(order, config.num_minibatches):
+            minibatch = {name: tensor[indices] for name, tensor in batch.items()}
+            stats.append(_step(model, optimizer, params, minibatch, config))
+        if config.target_kl is not None and stats[-1]["approx_kl"] > config.target_kl:
+            break
+    return {name: float(np.mean([s[name] for s in stats])) for name in stats[0]}
+
+
+def _step(
+    model: ActorCritic,
+    optimizer: torch.optim.Optimizer,
+    params: list[nn.Parameter],
+    minibatch: dict[str, torch.Tensor],
+    config: A2CConfig,
+) -> dict[str, float]:
+    """One Adam step on one minibatch: clipped surrogate, (clipped) value loss, entropy bonus."""
+    _, log_prob, entropy, new_value = model.get_action_and_value(
+        minibatch["obs"], minibatch["actions"]
+    )
+    log_ratio = log_prob - minibatch["log_probs"]
+    ratio = log_ratio.exp()
+    advantages = minibatch["advantages"]
+    if config.normalize_advantages:
+        # Population std: defined for a minibatch of one (rollouts in tests are tiny).
+        advantages = (advantages - advantages.mean()) / (advantages.std(correction=0) + 1e-8)
+    clip = config.clip_coef
+    policy_loss = torch.max(
+        -advantages * ratio, -advantages * ratio.clamp(1 - clip, 1 + clip)
+    ).mean()
+    new_value, returns, old_value = new_value.flatten(), minibatch["returns"], minibatch["values"]
+    value_loss = (new_value - returns) ** 2
+    if config.clip_vloss:
+        clipped = old_value + (new_value - old_value).clamp(-clip, clip)
+        value_loss = torch.max(value_loss, (clipped - returns) ** 2)
+    value_loss = 0.5 * value_loss.mean()
+    entropy_mean = entropy.mean()
+    loss = policy_loss - config.ent_coef * entropy_mean + config.vf_coef * value_loss
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    grad_norm = nn.utils.clip_grad_norm_(params, config.max_grad_norm)
+    optimizer.step()
+    with torch.no_grad():  # CleanRL's estimators of KL(old || new) and of the clipped share
+        approx_kl = ((ratio - 1) - log_ratio).mean()
+        clipfrac = ((ratio - 1).abs() > clip).float().mean()
+    return {
+        "loss": loss.item(),
+        "policy_loss": policy_loss.item(),
+        "value_loss": value_loss.item(),
+        "entropy": entropy_mean.item(),
+        "grad_norm": float(grad_norm),
+        "approx_kl": approx_kl.item(),
+        "clipfrac": clipfrac.item(),
+    }

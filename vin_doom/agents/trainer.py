@@ -1,0 +1,403 @@
+"""The training loop of the paper's three agents, CleanRL style, for A2C and PPO.
+
+`train` is one loop, readable top to bottom: preallocated ``(num_steps, num_envs)`` rollout
+tensors (`vin_doom.agents.rollout.Rollout`), the rollout, the algorithm's advantage estimate,
+its update (run by a `vin_doom.agents.learner.Learner`), logging (`vin_doom.agents.progress`)
+and checkpoints. The model is a parameter: A2C, TS and ATS share the loop. So is the
+algorithm, ``config.algo``: two functions (`Algorithm`) of `vin_doom.agents.a2c` (n-step
+returns; one gradient step) or `vin_doom.agents.ppo` (GAE; epochs of minibatch steps).
+
+Counting. An *agent step* is one action of one env; a *game frame* is one engine tic, and an
+action lasts ``frame_skip`` tics, so ``game_frames = agent_steps * frame_skip`` and one update
+is ``num_steps * num_envs`` agent steps. ``frames`` (the budget) counts game frames, like the
+Atari literature. Autoreset steps (below) are counted too: the env was stepped.
+
+Autoreset. Gymnasium 1.x vector envs autoreset in ``NEXT_STEP`` mode: the step after an
+episode's last step ignores the action and returns the new episode's first observation with
+reward 0 and no done. That step is no transition of either episode: it is masked out of the
+loss (``valid`` is False) and no return crosses it. The observation the agent saw at it is
+the *final* observation of the finished episode, so its value estimate is what a truncated
+episode (the env's timeout) bootstraps from; a terminated episode (the goal) bootstraps zero.
+
+Exact resume by design. Training runs in segments of ``checkpoint_every`` updates. At each
+segment start every env is reset with seeds derived from ``(seed, update)``, in uninterrupted
+and resumed runs alike, and a checkpoint (model, Adam, RNG states) is written at each segment
+end, so resuming from it replays exactly what the uninterrupted run does (deterministic CPU
+torch). The learning rate of an update is a function of its index (`A2CConfig.learning_rate`),
+and whatever an algorithm draws at random it draws in the loop's thread, from the generators
+the checkpoint saves. A checkpoint written at another point (Ctrl-C, or the last one when more
+frames are asked for later) resumes with a fresh segment at its update: correct training, not
+bit-exact (more frames also stretch an annealed learning rate's schedule).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import time
+from collections import deque
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium.vector import AutoresetMode, VectorEnv
+from torch import nn
+
+from vin_doom.agents import a2c, ppo
+from vin_doom.agents.checkpoint import (
+    CHECKPOINT_NAME,
+    CheckpointError,
+    build_model,
+    load_checkpoint,
+    load_model_state,
+    save_checkpoint,
+    set_rng_state,
+    tutor_state,
+)
+from vin_doom.agents.config import PPO_FIELDS, A2CConfig
+from vin_doom.agents.learner import Losses, make_learner
+from vin_doom.agents.models import ActorCritic, TutorStudentNet, sample_action, traced
+from vin_doom.agents.progress import (
+    PROGRESS_NAME,
+    RECENT_EPISODES,
+    ProgressLog,
+    episode_stats,
+    finished_episodes,
+    log_to_console,
+)
+from vin_doom.agents.rollout import Rollout
+
+log = logging.getLogger(__name__)
+
+#: Config fields that may differ between a checkpoint and the run that resumes it.
+RESUMABLE_CHANGES = ("frames", "out", "log_every", "torch_threads")
+#: What a checkpoint written before a field existed was trained with.
+VALUES_BEFORE_THE_FIELD = {
+    "overlap": False,
+    "precision": "fp32",
+    "normalize_advantages": False,
+    "algo": "a2c",
+    "anneal_lr": False,
+    # Every run was A2C then, which reads none of PPO's settings: as good as their defaults.
+    **{name: A2CConfig.default(name) for name in PPO_FIELDS},
+}
+
+
+@dataclass(frozen=True)
+class Algorithm:
+    """What the loop asks of a training algorithm.
+
+    ``estimate(rollout, next_value, config)``, in the loop's thread: fill the rollout's
+    advantages and returns, ``next_value`` being the value of the observation after it.
+    ``learn(model, optimizer, params, rollout, config)``, in the learner's: the update (its
+    Adam steps at the learning rate the loop set), returning the logged losses.
+    """
+
+    estimate: Callable[[Rollout, torch.Tensor, A2CConfig], None]
+    learn: Callable[
+        [ActorCritic, torch.optim.Optimizer, list[nn.Parameter], Rollout, A2CConfig], Losses
+    ]
+
+
+#: ``config.algo`` -> its two functions.
+ALGORITHMS = {
+    "a2c": Algorithm(a2c.estimate, a2c.learn),
+    "ppo": Algorithm(ppo.estimate, ppo.learn),
+}
+
+
+@dataclass
+class TrainResult:
+    """What `train` did."""
+
+    model: ActorCritic
+    update: int
+    agent_steps: int
+    game_frames: int
+    wall_time: float
+    episodes: int
+    checkpoint: Path
+    progress: Path
+    last_row: dict[str, float] = field(default_factory=dict)
+
+
+def make_training_envs(config: A2CConfig) -> VectorEnv:
+    """The default envs: `vin_doom.envs.vector.make_vector_env` of training envs on the scene."""
+    from vin_doom.envs.vector import make_vector_env
+
+    return make_vector_env(
+        config.scene,
+        config.num_envs,
+        seed=config.seed,
+        size=(config.frame_size, config.frame_size),
+        stack=config.stack,
+        frame_skip=config.frame_skip,
+        shaping=config.shaping,
+    )
+
+
+def segment_seeds(seed: int, update: int, num_envs: int) -> list[int]:
+    """Reset seeds of the envs at a segment starting at ``update``."""
+    state = np.random.SeedSequence([seed, update]).generate_state(num_envs)
+    return [int(s) for s in state]
+
+
+def train(
+    config: A2CConfig,
+    *,
+    resume: bool = False,
+    make_envs: Callable[[A2CConfig], VectorEnv] | None = None,
+    progress: bool = True,
+) -> TrainResult:
+    """Train ``config.model`` with ``config.algo``; checkpoints and ``progress.csv`` go to the
+    run folder.
+
+    ``resume`` continues the run folder's checkpoint (its config must match ``config`` except
+    for `RESUMABLE_CHANGES`). ``make_envs(config)`` builds the vector env (default
+    `make_training_envs`; it gets the config resolved, `A2CConfig.resolved`). ``progress``
+    shows a bar and the log messages on stderr. Ctrl-C saves a checkpoint, closes the envs
+    and re-raises.
+    """
+    config.check()
+    config = config.resolved()  # the per-algorithm defaults, from here on and in the checkpoint
+    torch.set_num_threads(config.torch_threads)
+    if progress:
+        log_to_console()
+    run = TrainingRun.start(config, resume)
+    envs = (make_envs or make_training_envs)(config)  # first: a bad scene leaves no run folder
+    n, obs_shape = config.num_envs, (config.stack, config.frame_size, config.frame_size)
+    learner = make_learner(run.model, run.learn, config.overlap)
+    policy = traced(learner.actor, torch.zeros((n, *obs_shape), dtype=torch.uint8))
+    run.started = time.perf_counter()
+    try:
+        _check_envs(envs, n, obs_shape)
+        run.open_log(resume=resume, bar=progress)
+        # Two rollout buffers: with overlap the learner reads one while the envs fill the other.
+        rollouts = [Rollout.empty(config.num_steps, n, obs_shape) for _ in range(2)]
+        next_obs = torch.zeros((n, *obs_shape), dtype=torch.uint8)
+        next_autoreset = torch.zeros(n, dtype=torch.bool)
+        for iteration in range(run.start_update, config.num_updates):
+            if iteration == run.start_update or iteration % config.checkpoint_every == 0:
+                # Segment start: the learner catches up (and checkpoints), then every env
+                # starts a new episode from derived seeds.
+                run.record(learner.wait())
+                reset_obs, _ = envs.reset(seed=segment_seeds(config.seed, iteration, n))
+                next_obs = torch.as_tensor(reset_obs)
+                next_autoreset = torch.zeros(n, dtype=torch.bool)
+
+            rollout = rollouts[iteration % 2]
+            rollout.update = iteration
+            for step in range(config.num_steps):  # -- rollout, no gradients ---------------
+                rollout.obs[step] = next_obs
+                valid = ~next_autoreset  # False: the env autoresets, action ignored
+                rollout.valid[step] = valid
+                with torch.no_grad():
+                    action, log_prob, value = sample_action(*policy(next_obs))
+                rollout.actions[step] = action
+                rollout.log_probs[step] = log_prob
+                rollout.values[step] = value
+                raw_obs, reward, term, trunc, infos = envs.step(action.numpy())
+                next_obs = torch.as_tensor(raw_obs)
+                rollout.rewards[step] = torch.as_tensor(reward, dtype=torch.float32) * valid
+                rollout.terminated[step] = torch.as_tensor(term) & valid
+                rollout.truncated[step] = torch.as_tensor(trunc) & valid
+                next_autoreset = rollout.terminated[step] | rollout.truncated[step]
+                run.add_episodes(finished_episodes(infos, next_autoreset.numpy()))
+            with torch.no_grad():  # -- advantages: n-step returns (a2c) or GAE (ppo) -----
+                next_value = policy(next_obs)[1].flatten()
+            run.algorithm.estimate(rollout, next_value, config)
+            # -- the update: its losses come back now, or (overlap) with the next submit ---
+            run.record(learner.submit(rollout))
+        run.record(learner.wait())
+        path = run.save()
+    except KeyboardInterrupt:
+        with contextlib.suppress(Exception):
+            run.record(learner.wait())  # the Adam step in flight completes before the checkpoint
+        path = run.save()
+        log.info("interrupted at update %d: saved %s; continue with --resume", run.update, path)
+        raise
+    finally:
+        learner.close()
+        with contextlib.suppress(Exception):  # workers may already have died of the Ctrl-C
+            envs.close()
+        run.close_log()
+    return run.result(path)
+
+
+class TrainingRun:
+    """The model, the optimizer and the counts of one run: what a checkpoint holds.
+
+    `record` counts a finished update, logs its row and checkpoints at a segment end.
+    """
+
+    def __init__(
+        self,
+        config: A2CConfig,
+        model: ActorCritic,
+        optimizer: torch.optim.Optimizer,
+        params: list[nn.Parameter],
+    ) -> None:
+        self.config = config
+        self.model = model
+        self.optimizer = optimizer
+        self.params = params  # the trained ones: a frozen tutor's are not
+        self.algorithm = ALGORITHMS[config.algo]
+        self.checkpoint_path = config.run_dir / CHECKPOINT_NAME
+        self.start_update = self.update = self.episodes = 0
+        self.wall_before = 0.0
+        self.recent: deque[list[float]] = deque(maxlen=RECENT_EPISODES)  # `finished_episodes`
+        self.started = time.perf_counter()
+        self.row: dict[str, float] = {}
+        self.log: ProgressLog | None = None
+
+    @classmethod
+    def start(cls, config: A2CConfig, resume: bool) -> TrainingRun:
+        """A new run's model (the tutor loaded), or the checkpoint's model, Adam, RNG states
+        and counts. Raises `CheckpointError` or ValueError before anything is written."""
+        path = config.run_dir / CHECKPOINT_NAME
+        torch.manual_seed(config.seed)
+        model = build_model(config.as_dict())
+        data = load_checkpoint(path) if resume else None
+        if data is not None:
+            check_resumable(data["config"], config, path)
+            load_model_state(model, data["model_state"], str(path))
+        elif path.exists():
+            raise ValueError(f"{path} exists; pass --resume to continue it or choose another --out")
+        elif config.tutor:
+            try:
+                model.load_tutor(tutor_state(load_checkpoint(Path(config.tutor))))  # type: ignore[operator]
+            except ValueError as error:
+                raise CheckpointError(f"{config.tutor}: {error}") from error
+        if config.freeze_tutor:
+            assert isinstance(model, TutorStudentNet)
+            model.freeze_tutor()
+        params = [p for p in model.parameters() if p.requires_grad]
+        # fused: one kernel per step instead of a loop of elementwise ops per tensor, which
+        # would be a large share of a CPU update.
+        optimizer = torch.optim.Adam(params, lr=config.lr, eps=config.adam_eps, fused=True)
+        run = cls(config, model, optimizer, params)
+        if data is not None:
+            optimizer.load_state_dict(data["optimizer_state"])
+            set_rng_state(data["rng"])
+            run.start_update = run.update = int(data["update"])
+            run.wall_before = float(data.get("wall_time", 0.0))
+            run.recent.extend(data.get("recent_episodes", []))
+            run.episodes = int(data.get("episodes", 0))
+            if run.start_update % config.checkpoint_every:
+                log.info("resuming mid-segment at update %d: correct, not bit-exact", run.update)
+            before = data["config"].get("frames")
+            if config.anneal_lr and before != config.frames:
+                log.info("frames %s, was %s: the lr anneals to the new end", config.frames, before)
+        if run.start_update >= config.num_updates:
+            log.info("%s already has %d of %d updates", path, run.update, config.num_updates)
+        return run
+
+    def learn(self, rollout: Rollout) -> Losses:
+        """The update on ``rollout`` (its advantages estimated), at the learning rate of its
+        index; the learner runs it."""
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.config.learning_rate(rollout.update)
+        return self.algorithm.learn(self.model, self.optimizer, self.params, rollout, self.config)
+
+    def elapsed(self) -> float:
+        """Seconds of training, those before the resumed checkpoint included."""
+        return self.wall_before + time.perf_counter() - self.started
+
+    def add_episodes(self, finished: Iterable[list[float]]) -> None:
+        """Count the episodes that ended (`finished_episodes`) into the logged statistics."""
+        for episode in finished:
+            self.recent.append(episode)
+            self.episodes += 1
+
+    def open_log(self, *, resume: bool, bar: bool) -> None:
+        """Start ``progress.csv`` (resuming: keep its rows up to the checkpoint), TensorBoard
+        and, if ``bar``, the progress bar."""
+        keep_until = self.start_update if resume else None
+        self.log = ProgressLog(self.config, self.start_update, keep_until=keep_until, bar=bar)
+
+    def close_log(self) -> None:
+        if self.log is not None:
+            self.log.close()
+
+    def record(self, losses: Losses | None) -> None:
+        """Count, log and (at a segment end) checkpoint an update whose Adam step is done;
+        nothing for None (no update finished)."""
+        if losses is None:
+            return
+        config = self.config
+        self.update += 1
+        seconds = max(time.perf_counter() - self.started, 1e-9)
+        done_steps = (self.update - self.start_update) * config.steps_per_update
+        self.row = {
+            "update": self.update,
+            "agent_steps": self.update * config.steps_per_update,
+            "game_frames": self.update * config.frames_per_update,
+            "wall_time": round(self.elapsed(), 3),
+            "sps": round(done_steps / seconds, 2),
+            "fps": round(done_steps * config.frame_skip / seconds, 2),
+            "episodes": self.episodes,
+            **episode_stats(self.recent),
+            **losses,
+        }
+        if self.log is not None:
+            self.log.write(self.row)
+        if self.update % config.checkpoint_every == 0:
+            self.save()
+
+    def save(self) -> Path:
+        """Write the checkpoint of the updates done so far; returns its path."""
+        return save_checkpoint(
+            self.checkpoint_path,
+            model=self.model,
+            optimizer=self.optimizer,
+            config=self.config.as_dict(),
+            update=self.update,
+            agent_steps=self.update * self.config.steps_per_update,
+            game_frames=self.update * self.config.frames_per_update,
+            wall_time=self.elapsed(),
+            episodes=self.episodes,
+            recent_episodes=list(self.recent),
+        )
+
+    def result(self, checkpoint: Path) -> TrainResult:
+        return TrainResult(
+            model=self.model,
+            update=self.update,
+            agent_steps=self.update * self.config.steps_per_update,
+            game_frames=self.update * self.config.frames_per_update,
+            wall_time=self.elapsed(),
+            episodes=self.episodes,
+            checkpoint=checkpoint,
+            progress=self.config.run_dir / PROGRESS_NAME,
+            last_row=self.row,
+        )
+
+
+# -- helpers of the loop ------------------------------------------------------------------
+
+
+def check_resumable(saved: dict[str, Any], config: A2CConfig, path: Path) -> None:
+    """Raise CheckpointError if the checkpoint at ``path`` (its ``saved`` config) was trained
+    with settings other than ``config``'s, `RESUMABLE_CHANGES` apart."""
+    current = config.as_dict()
+    for key, value in current.items():
+        before = saved.get(key, VALUES_BEFORE_THE_FIELD.get(key))
+        if key in RESUMABLE_CHANGES or before == value:
+            continue
+        raise CheckpointError(
+            f"{path}: checkpoint was trained with {key}={before!r}, not {value!r}"
+        )
+
+
+def _check_envs(envs: VectorEnv, num_envs: int, obs_shape: tuple[int, ...]) -> None:
+    if envs.num_envs != num_envs:
+        raise ValueError(f"the vector env has {envs.num_envs} envs, the config {num_envs}")
+    shape = tuple(envs.single_observation_space.shape or ())
+    if shape != obs_shape:
+        raise ValueError(f"env observations are {shape}, the model expects {obs_shape}")
+    mode = envs.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
+    if mode != AutoresetMode.NEXT_STEP:
+        raise ValueError(f"the vector env autoresets in {mode} mode; train expects NEXT_STEP")
