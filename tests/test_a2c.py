@@ -295,6 +295,22 @@ def test_checkpoint_loads_with_weights_only(tmp_path):
     assert same_parameters(model_from_checkpoint(load_checkpoint(result.checkpoint)), result.model)
 
 
+def test_a_policy_file_evaluates_as_its_checkpoint_and_cannot_resume(tmp_path):
+    from vin_doom.agents.checkpoint import save_policy
+
+    result = run(config(tmp_path, model="ts", frames=20))
+    policy = save_policy(result.checkpoint, tmp_path / "policy.pt")
+    data = torch.load(policy, weights_only=True)
+    assert "optimizer_state" not in data and "rng" not in data
+    assert policy.stat().st_size < result.checkpoint.stat().st_size / 2
+    assert same_parameters(model_from_checkpoint(load_checkpoint(policy)), result.model)
+    run_dir = tmp_path / "from-policy"
+    run_dir.mkdir()
+    policy.rename(run_dir / "checkpoint.pt")
+    with pytest.raises(CheckpointError, match=r"policy file .* cannot be resumed"):
+        run(config(tmp_path, name="from-policy", model="ts", frames=40), resume=True)
+
+
 def test_corrupt_and_mismatched_checkpoints_raise_checkpoint_error(tmp_path):
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"not a checkpoint at all")

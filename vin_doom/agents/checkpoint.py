@@ -4,7 +4,7 @@ A checkpoint is one dict of tensors and primitives (no pickled custom objects):
 
 - ``format``, ``version``: what this file is (`FORMAT`, `VERSION`).
 - ``model``: the model's name (``a2c``, ``ts``, ``ats``); ``model_state``: its ``state_dict``.
-- ``optimizer_state``: the Adam ``state_dict``.
+- ``optimizer_state``: the Adam ``state_dict`` (absent from a policy file, `save_policy`).
 - ``config``: the `A2CConfig` as a dict of primitives (paths as strings), its per-algorithm
   defaults resolved (`A2CConfig.as_dict`).
 - ``update``, ``agent_steps``, ``game_frames``, ``wall_time``, ``episodes``: progress so far.
@@ -39,7 +39,9 @@ FORMAT = "vin-doom/a2c-checkpoint"
 VERSION = 1
 #: The file a run keeps its latest checkpoint in, inside the run folder.
 CHECKPOINT_NAME = "checkpoint.pt"
-_REQUIRED = ("model", "model_state", "optimizer_state", "config", "update", "agent_steps")
+_REQUIRED = ("model", "model_state", "config", "update", "agent_steps")
+#: What only training needs: a policy file (`save_policy`) leaves these out.
+TRAINING_STATE = ("optimizer_state", "rng", "recent_episodes")
 
 
 class CheckpointError(Exception):
@@ -142,6 +144,28 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
         raise CheckpointError(f"{path}: checkpoint lacks {', '.join(missing)}")
     data["path"] = str(path)
     return data
+
+
+def save_policy(checkpoint: Path, path: Path) -> Path:
+    """The checkpoint's policy alone: the same format without the optimizer and RNG states,
+    a third of the size. `vin eval` and ``--tutor`` read it; ``--resume`` cannot."""
+    data = load_checkpoint(checkpoint)
+    policy = {k: v for k, v in data.items() if k not in (*TRAINING_STATE, "path")}
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as temporary:
+        torch.save(policy, temporary)
+    return path
+
+
+def check_resumable_file(data: Mapping[str, Any]) -> None:
+    """Raise `CheckpointError` for a loaded file that lacks what resuming needs."""
+    missing = [k for k in TRAINING_STATE[:2] if k not in data]
+    if missing:
+        raise CheckpointError(
+            f"{data.get('path', 'checkpoint')}: a policy file (no {', '.join(missing)}) "
+            "cannot be resumed; resume from the run's checkpoint.pt"
+        )
 
 
 def build_model(config: Mapping[str, Any]) -> ActorCritic:

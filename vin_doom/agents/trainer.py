@@ -51,6 +51,7 @@ from vin_doom.agents.checkpoint import (
     CHECKPOINT_NAME,
     CheckpointError,
     build_model,
+    check_resumable_file,
     load_checkpoint,
     load_model_state,
     save_checkpoint,
@@ -262,6 +263,7 @@ class TrainingRun:
         model = build_model(config.as_dict())
         data = load_checkpoint(path) if resume else None
         if data is not None:
+            check_resumable_file(data)
             check_resumable(data["config"], config, path)
             load_model_state(model, data["model_state"], str(path))
         elif path.exists():
