@@ -15,6 +15,7 @@ from typing import Annotated, Any
 import typer
 
 from vin_doom.agents.config import A2CConfig
+from vin_doom.agents.evaluate import DEFAULT_EVAL_ENVS
 from vin_doom.experiments.config import EVAL_EPISODES, ExperimentConfig
 from vin_doom.plans.sets import DEFAULT_SCENE, SETS
 
@@ -26,11 +27,12 @@ PANEL = "Experiments"
 DEFAULTS = ExperimentConfig()
 #: ``--models`` as typed: comma-separated.
 MODELS = ",".join(DEFAULTS.models)
-#: The training settings an experiment's runs share that ``vin eval`` sets.
+#: The training settings an experiment's runs share that ``vin eval`` sets (and ``--envs``,
+#: `Envs`, which serves the evaluation of a checkpoint too).
 TRAINING = Settings(
     A2CConfig,
     OPTIONS,
-    fields=("frames", "num_envs", "num_steps", "freeze_tutor"),
+    fields=("frames", "num_steps", "freeze_tutor"),
     defaults=DEFAULTS.train,
     panel=PANEL,
 )
@@ -70,6 +72,18 @@ Episodes = Annotated[
 ]
 Seed = Annotated[int, typer.Option(help="Seed of the first episode.")]
 Greedy = Annotated[bool, typer.Option(help="Most probable action instead of sampling.")]
+Envs = Annotated[
+    int | None,
+    typer.Option(
+        "--envs",
+        help=f"Envs side by side. With --checkpoint: the episodes run N at a time (default "
+        f"{DEFAULT_EVAL_ENVS}) over one worker process per core, a batched forward pass per "
+        "step, episode i from seed+i as with 1 (one env in this process, one episode after "
+        "another). Training an experiment's runs: " + help_of(A2CConfig, "num_envs"),
+        min=1,
+        show_default=False,
+    ),
+]
 JsonOut = Annotated[
     Path | None,
     typer.Option("--json", help="Also write the result (per episode too) to this JSON file."),
@@ -101,6 +115,7 @@ def eval_command(
     episodes: Episodes = EVAL_EPISODES,
     seed: Seed = 0,
     greedy: Greedy = False,
+    envs: Envs = None,
     json_out: JsonOut = None,
     transfer: Transfer = None,
     paper: Paper = False,
@@ -121,8 +136,11 @@ def eval_command(
     if experiments:
         if checkpoint is not None or scenes is not None:
             fail(f"{experiments[0]} trains its own runs: drop --checkpoint and --scenes")
+        train = dataclasses.replace(DEFAULTS.train, **TRAINING.values(settings))
+        if envs is not None:
+            train = dataclasses.replace(train, num_envs=envs)
         config = ExperimentConfig(
-            train=dataclasses.replace(DEFAULTS.train, **TRAINING.values(settings)),
+            train=train,
             models=tuple(m.strip() for m in models.split(",") if m.strip()),
             eval_episodes=episodes,
             **EXPERIMENT.values(settings),
@@ -132,32 +150,52 @@ def eval_command(
         fail("give --checkpoint CKPT, or run an experiment with --transfer, --paper or --scratch")
     elif scene is not None and scenes is not None:
         fail("--scene and --scenes exclude each other: name one scene or one scene set")
-    elif scenes is not None:
-        evaluate_scene_set(checkpoint, scenes, episodes, seed, greedy, json_out)
     else:
-        evaluate_checkpoint(checkpoint, scene or DEFAULT_SCENE, episodes, seed, greedy, json_out)
+        envs = envs or DEFAULT_EVAL_ENVS
+        if scenes is not None:
+            evaluate_scene_set(checkpoint, scenes, episodes, seed, greedy, json_out, envs)
+        else:
+            scene = scene or DEFAULT_SCENE
+            evaluate_checkpoint(checkpoint, scene, episodes, seed, greedy, json_out, envs)
 
 
 def evaluate_checkpoint(
-    checkpoint: Path, scene: str, episodes: int, seed: int, greedy: bool, json_out: Path | None
+    checkpoint: Path,
+    scene: str,
+    episodes: int,
+    seed: int,
+    greedy: bool,
+    json_out: Path | None,
+    envs: int = DEFAULT_EVAL_ENVS,
 ) -> None:
-    """``--checkpoint [--scene]``: the metrics of ``episodes`` episodes in one scene."""
+    """``--checkpoint [--scene]``: the metrics of ``episodes`` episodes in one scene, ``envs``
+    at a time."""
     from vin_doom.agents.evaluate import evaluate, format_table
     from vin_doom.envs.scene import is_scene_set
 
     if is_scene_set(scene):
         fail(f"--scene {scene!r} is a scene set; evaluate a set with --scenes")
-    run = functools.partial(evaluate, checkpoint, scene, episodes, seed, greedy=greedy)
+    run = functools.partial(
+        evaluate, checkpoint, scene, episodes, seed, greedy=greedy, num_envs=envs
+    )
     _evaluate(scene, run, format_table, json_out)
 
 
 def evaluate_scene_set(
-    checkpoint: Path, scenes: str, episodes: int, seed: int, greedy: bool, json_out: Path | None
+    checkpoint: Path,
+    scenes: str,
+    episodes: int,
+    seed: int,
+    greedy: bool,
+    json_out: Path | None,
+    envs: int = DEFAULT_EVAL_ENVS,
 ) -> None:
     """``--checkpoint --scenes``: a row per scene of the set, and one of them all pooled."""
     from vin_doom.agents.evaluate import evaluate_scenes, format_scene_table
 
-    run = functools.partial(evaluate_scenes, checkpoint, scenes, episodes, seed, greedy=greedy)
+    run = functools.partial(
+        evaluate_scenes, checkpoint, scenes, episodes, seed, greedy=greedy, num_envs=envs
+    )
     _evaluate(scenes, run, format_scene_table, json_out)
 
 
@@ -199,8 +237,10 @@ def _evaluate(
     from vin_doom.agents.checkpoint import CheckpointError
     from vin_doom.agents.evaluate import to_json
     from vin_doom.build.scenes import build_missing
+    from vin_doom.envs.vector import preload_worker_modules
     from vin_doom.files import write_atomic
 
+    preload_worker_modules()  # the episodes run on vector envs, one per scene
     if json_out is not None and not json_out.parent.is_dir():
         fail(f"--json {json_out}: no folder {json_out.parent}")  # before, not after, the work
     with one_line_errors(CheckpointError):
