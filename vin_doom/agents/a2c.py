@@ -12,6 +12,7 @@ import torch
 from torch import nn
 
 from vin_doom.agents.config import A2CConfig
+from vin_doom.agents.learner import gradient_step
 from vin_doom.agents.models import ActorCritic
 from vin_doom.agents.rollout import Rollout
 
@@ -89,10 +90,7 @@ def learn(
     value_loss = ((rollout.returns.flatten() - new_value.flatten()) ** 2 * mask).sum() / count
     entropy_mean = (entropy * mask).sum() / count
     loss = policy_loss + config.vf_coef * value_loss - config.ent_coef * entropy_mean
-    optimizer.zero_grad(set_to_none=True)
-    loss.backward()
-    grad_norm = nn.utils.clip_grad_norm_(params, config.max_grad_norm)
-    optimizer.step()
+    grad_norm = gradient_step(loss, optimizer, params, config.max_grad_norm)
     return {
         "loss": loss.item(),
         "policy_loss": policy_loss.item(),

@@ -94,6 +94,21 @@ class ThreadedLearner(Learner):
         self._pool.shutdown(wait=True)
 
 
+def gradient_step(
+    loss: torch.Tensor,
+    optimizer: torch.optim.Optimizer,
+    params: list[nn.Parameter],
+    max_norm: float,
+) -> torch.Tensor:
+    """Backpropagate ``loss``, clip the gradient norm of ``params`` to ``max_norm``, take the
+    optimizer step; returns the norm before clipping. Both algorithms' updates end so."""
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    grad_norm = nn.utils.clip_grad_norm_(params, max_norm)
+    optimizer.step()
+    return grad_norm
+
+
 def make_learner(model: nn.Module, update: Update, overlap: bool) -> Learner:
     """`ThreadedLearner` if ``overlap``, else `SyncLearner`."""
     return (ThreadedLearner if overlap else SyncLearner)(model, update)

@@ -22,6 +22,7 @@ import torch
 from torch import nn
 
 from vin_doom.agents.config import A2CConfig
+from vin_doom.agents.learner import gradient_step
 from vin_doom.agents.models import ActorCritic
 from vin_doom.agents.rollout import Rollout
 
@@ -150,10 +151,7 @@ def _step(
     value_loss = 0.5 * value_loss.mean()
     entropy_mean = entropy.mean()
     loss = policy_loss - config.ent_coef * entropy_mean + config.vf_coef * value_loss
-    optimizer.zero_grad(set_to_none=True)
-    loss.backward()
-    grad_norm = nn.utils.clip_grad_norm_(params, config.max_grad_norm)
-    optimizer.step()
+    grad_norm = gradient_step(loss, optimizer, params, config.max_grad_norm)
     with torch.no_grad():  # CleanRL's estimators of KL(old || new) and of the clipped share
         approx_kl = ((ratio - 1) - log_ratio).mean()
         clipfrac = ((ratio - 1).abs() > clip).float().mean()
