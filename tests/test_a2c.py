@@ -109,16 +109,25 @@ def _single_thread():
     torch.set_num_threads(threads)
 
 
+def hand_rollout() -> tuple[torch.Tensor, ...]:
+    """Two envs, four steps: rewards, values, terminated, truncated, valid, next_value.
+
+    env 0: step 1 reaches the goal, step 2 is the autoreset step, step 3 a new episode.
+    env 1: step 1 times out; step 2 (autoreset) saw the final observation, value 4.
+    """
+    return (
+        torch.tensor([[1.0, 1.0], [2.0, 2.0], [0.0, 0.0], [3.0, 3.0]]),
+        torch.tensor([[9.0, 9.0], [9.0, 9.0], [7.0, 4.0], [9.0, 9.0]]),
+        torch.tensor([[0, 0], [1, 0], [0, 0], [0, 0]], dtype=torch.bool),
+        torch.tensor([[0, 0], [0, 1], [0, 0], [0, 0]], dtype=torch.bool),
+        torch.tensor([[1, 1], [1, 1], [0, 0], [1, 1]], dtype=torch.bool),
+        torch.tensor([10.0, 6.0]),
+    )
+
+
 def test_n_step_returns_by_hand():
     gamma = 0.5
-    # env 0: step 1 reaches the goal, step 2 is the autoreset step, step 3 a new episode.
-    # env 1: step 1 times out; step 2 (autoreset) saw the final observation, value 4.
-    rewards = torch.tensor([[1.0, 1.0], [2.0, 2.0], [0.0, 0.0], [3.0, 3.0]])
-    values = torch.tensor([[9.0, 9.0], [9.0, 9.0], [7.0, 4.0], [9.0, 9.0]])
-    terminated = torch.tensor([[0, 0], [1, 0], [0, 0], [0, 0]], dtype=torch.bool)
-    truncated = torch.tensor([[0, 0], [0, 1], [0, 0], [0, 0]], dtype=torch.bool)
-    valid = torch.tensor([[1, 1], [1, 1], [0, 0], [1, 1]], dtype=torch.bool)
-    next_value = torch.tensor([10.0, 6.0])
+    rewards, values, terminated, truncated, valid, next_value = hand_rollout()
     returns = n_step_returns(rewards, values, terminated, truncated, valid, next_value, gamma)
     expected = torch.tensor(
         [

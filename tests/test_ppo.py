@@ -16,6 +16,7 @@ from test_a2c import (  # the corridor and its helpers; _single_thread is an aut
     _single_thread,  # noqa: F401
     config,
     evaluate_success,
+    hand_rollout,
     run,
     same_parameters,
 )
@@ -40,14 +41,7 @@ def ppo(tmp_path, name="run", **overrides) -> A2CConfig:
 
 def test_gae_by_hand():
     gamma, lam = 0.5, 0.5
-    # env 0: step 1 reaches the goal, step 2 is the autoreset step, step 3 a new episode.
-    # env 1: step 1 times out; step 2 (autoreset) saw the final observation, value 4.
-    rewards = torch.tensor([[1.0, 1.0], [2.0, 2.0], [0.0, 0.0], [3.0, 3.0]])
-    values = torch.tensor([[9.0, 9.0], [9.0, 9.0], [7.0, 4.0], [9.0, 9.0]])
-    terminated = torch.tensor([[0, 0], [1, 0], [0, 0], [0, 0]], dtype=torch.bool)
-    truncated = torch.tensor([[0, 0], [0, 1], [0, 0], [0, 0]], dtype=torch.bool)
-    valid = torch.tensor([[1, 1], [1, 1], [0, 0], [1, 1]], dtype=torch.bool)
-    next_value = torch.tensor([10.0, 6.0])
+    rewards, values, terminated, truncated, valid, next_value = hand_rollout()
     advantages = gae(rewards, values, terminated, truncated, valid, next_value, gamma, lam)
     ended, timed_out = 2 - 9, 2 + 0.5 * 4 - 9  # terminated: 0 after; truncated: V(final) = 4
     expected = torch.tensor(
