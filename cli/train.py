@@ -16,6 +16,7 @@ TUNING = "Hyperparameters"
 #: The options in `TUNING`: PPO's among them, and those that count something (at least 1).
 TUNED = (
     "gamma",
+    "reward_scale",
     "anneal_lr",
     "adam_eps",
     "ent_coef",

@@ -10,7 +10,7 @@ import math
 import pytest
 import torch
 from gymnasium.vector import SyncVectorEnv
-from gymnasium.wrappers import RecordEpisodeStatistics
+from gymnasium.wrappers import RecordEpisodeStatistics, TransformReward
 from test_a2c import (  # the corridor and its helpers; _single_thread is an autouse fixture
     Corridor,
     _single_thread,  # noqa: F401
@@ -200,6 +200,29 @@ def test_resume_with_more_frames_at_a_constant_lr_equals_uninterrupted(tmp_path,
     assert run(part("parts", 10)).update == 10
     resumed = run(part("parts", 20), resume=True)
     assert resumed.update == 20 and same_parameters(whole.model, resumed.model)
+
+
+def test_reward_scale_is_the_learner_s_units_not_the_log_s(tmp_path):
+    # Rewards 4x as large, seen at 1/4: the same updates, bit for bit (powers of two are
+    # exact); the logged returns are the env's own, 4x as large.
+    def envs_times(factor):
+        def corridor():
+            return RecordEpisodeStatistics(TransformReward(Corridor(), lambda r: r * factor))
+
+        return lambda cfg: SyncVectorEnv([corridor] * cfg.num_envs)
+
+    def run_scaled(name, factor, scale):
+        cfg = ppo(tmp_path, name, frames=6 * 10, reward_scale=scale, log_every=6)
+        return train(cfg, make_envs=envs_times(factor), progress=False)
+
+    plain, scaled = run_scaled("plain", 1.0, 1.0), run_scaled("scaled", 4.0, 0.25)
+    assert same_parameters(plain.model, scaled.model)
+    assert scaled.last_row["episodic_return"] == pytest.approx(
+        4 * plain.last_row["episodic_return"]
+    )
+    assert not same_parameters(plain.model, run_scaled("quarter", 1.0, 0.25).model)
+    with pytest.raises(ValueError, match="reward_scale"):
+        A2CConfig(reward_scale=0.0).check()
 
 
 def test_target_kl_stops_an_update_s_epochs(tmp_path):

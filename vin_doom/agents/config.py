@@ -107,6 +107,11 @@ class A2CConfig:
         "learner needs to keep up with the envs).",
     )
     gamma: float = _help(0.99, "Discount factor.")
+    reward_scale: float = _help(
+        1.0,
+        "Factor on the rewards the learner sees (not on the logged returns): PPO's value clip "
+        "and the gradient clip assume returns of order 1, and the env's are of order 10.",
+    )
     normalize_advantages: bool | None = _per_algo(
         "normalize_advantages",
         "Standardise the advantages (mean 0, std 1 over the valid steps): of each update "
@@ -237,6 +242,8 @@ class A2CConfig:
                 raise ValueError(f"{name} must be >= 1")
         if not 0 <= self.gae_lambda <= 1:
             raise ValueError("gae_lambda must be in [0, 1]")
+        if not self.reward_scale > 0:
+            raise ValueError("reward_scale must be > 0")
         if self.checkpoint_every < 1 or self.log_every < 1:
             raise ValueError("checkpoint_every and log_every must be >= 1")
         if self.precision not in PRECISIONS:

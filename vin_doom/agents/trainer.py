@@ -82,6 +82,7 @@ VALUES_BEFORE_THE_FIELD = {
     "normalize_advantages": False,
     "algo": "a2c",
     "anneal_lr": False,
+    "reward_scale": 1.0,
     # Every run was A2C then, which reads none of PPO's settings: as good as their defaults.
     **{name: A2CConfig.default(name) for name in PPO_FIELDS},
 }
@@ -202,7 +203,8 @@ def train(
                 rollout.values[step] = value
                 raw_obs, reward, term, trunc, infos = envs.step(action.numpy())
                 next_obs = torch.as_tensor(raw_obs)
-                rollout.rewards[step] = torch.as_tensor(reward, dtype=torch.float32) * valid
+                reward = torch.as_tensor(reward, dtype=torch.float32) * config.reward_scale
+                rollout.rewards[step] = reward * valid
                 rollout.terminated[step] = torch.as_tensor(term) & valid
                 rollout.truncated[step] = torch.as_tensor(trunc) & valid
                 next_autoreset = rollout.terminated[step] | rollout.truncated[step]
