@@ -11,6 +11,7 @@ import typer
 from . import plans
 from .build_wads import build_wads
 from .eval import eval_command
+from .export import export
 from .inspect import inspect
 from .play import play
 from .train import train
@@ -23,6 +24,7 @@ app = typer.Typer(
 app.add_typer(plans.app, name="plans")
 app.command("build-wads")(build_wads)
 app.command("inspect")(inspect)
+app.command("export")(export)
 app.command("play")(play)
 app.command("train")(train)
 app.command("eval")(eval_command)
