@@ -86,7 +86,8 @@ def _centre_right(margin: int = 40) -> tuple[int, int]:
 
 
 def _mask(image: Image.Image, **kwargs: float) -> PlanMask:
-    return image_to_mask(np.asarray(image.convert("RGB")), **kwargs)
+    # No text recognition: these drawings test the floor, not the scale reader.
+    return image_to_mask(np.asarray(image.convert("RGB")), texts=(), **kwargs)
 
 
 def _component(free: np.ndarray, point: tuple[int, int]) -> np.ndarray:

@@ -20,7 +20,9 @@ def test_converter_recovers_generated_plan(bedrooms, seed):
     assert iou > 0.9
     # Nothing outside the apartment: at most a thin rim of misplaced pixels.
     assert (found & ~truth).sum() < 0.01 * truth.sum()
-    assert mask.px_per_m == pytest.approx(plan.px_per_m, rel=0.1)
+    # The scale comes from the printed dimensions, within 3% of the generator's.
+    assert mask.scale_source == "dimensions"
+    assert mask.px_per_m == pytest.approx(plan.px_per_m, rel=0.03)
     # Every room is found and all rooms are one connected apartment.
     labels, _ = ndimage.label(found)
     centre_labels = set()

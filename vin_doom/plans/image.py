@@ -14,8 +14,11 @@ The pipeline, and why each step exists:
    arcs); everything else is *fill* (rooms, text, lines).
 2. Remove thin strokes (text, arcs, dimension lines, window lines) with a
    morphological opening: they must neither be walls nor block the flood below.
-3. Measure the wall thickness (distance transform on the wall skeleton); it sets
-   the scale when none is given and sizes the later morphology.
+3. Measure the wall thickness (distance transform on the wall skeleton); it sizes
+   the later morphology. The scale comes from the drawing's dimension numbers
+   (`vin_doom.plans.dimensions`), else from its printed room areas, and only then
+   from the wall thickness; implausible apartments (a 3 km side, 1 m² of floor)
+   are refused rather than built at a wrong scale.
 4. Flood "outside" from the (padded) image border through everything that is
    not a wall or a room fill. Windows and the entrance door let the flood reach
    the room fills but not cross them.
@@ -31,6 +34,7 @@ This module imports neither vizdoom nor omgifol nor gymnasium nor torch.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +42,9 @@ from PIL import Image, UnidentifiedImageError
 from scipy import ndimage as ndi
 from skimage.morphology import disk, isotropic_opening, remove_small_objects, skeletonize
 
-from vin_doom.plans.plan import DEFAULT_UNITS_PER_M, PlanError, PlanMask
+from vin_doom.plans.dimensions import DrawingScale, Text, read_drawing_scale
+from vin_doom.plans.ocr import OcrUnavailable, read_texts
+from vin_doom.plans.plan import DEFAULT_UNITS_PER_M, PlanError, PlanMask, ScaleEvidence
 
 #: Largest image we decode (pixels): the converter keeps several full-size masks at once.
 MAX_PIXELS = 40_000_000
@@ -94,6 +100,11 @@ SMALL_DISK_RADIUS_PX = 5
 MIN_ROOM_SIDE_M = 0.5
 #: Free pixels within this many wall thicknesses of outside are carved away.
 OUTSIDE_MARGIN_WALLS = 0.5
+#: Scales from the drawing (dimensions, printed areas) further apart than this: a warning.
+MAX_DISAGREEMENT = 0.10
+#: An apartment outside these bounds means a wrong scale, not a real flat.
+MIN_NAVIGABLE_M2 = 2.0
+MAX_SIDE_M = 200.0
 
 
 def _open(mask: np.ndarray, diameter: float) -> np.ndarray:
@@ -208,27 +219,98 @@ def image_to_mask(
     units_per_m: float = DEFAULT_UNITS_PER_M,
     px_per_m: float | None = None,
     wall_thickness_m: float = DEFAULT_WALL_THICKNESS_M,
+    texts: Sequence[Text] | None = None,
 ) -> PlanMask:
     """Navigable floor of an RGB floor-plan image, at the image's resolution.
 
-    ``px_per_m`` None means: estimate it as measured wall thickness (px) over
-    ``wall_thickness_m``. Raises `PlanError` when no apartment can be found.
+    ``px_per_m`` None means: read it from the drawing's dimension numbers (``texts``,
+    recognised by OCR when None), else from the printed room areas, else from the
+    measured wall thickness taken as ``wall_thickness_m``. Raises `PlanError` when no
+    apartment can be found or the scale makes it implausible.
     """
     rgb = _checked_image(rgb, units_per_m=units_per_m, px_per_m=px_per_m)
     goal = _goal_blob(rgb)
     wall_ink, paper, inner = _ink_and_paper(rgb, goal)
-    wall_px, px_per_m, scale_note = _scale(
-        _measured_wall_px(wall_ink), min(rgb.shape[:2]), px_per_m, wall_thickness_m
+    measured_px = _measured_wall_px(wall_ink)
+    drawing = _read_drawing(rgb, texts) if px_per_m is None else DrawingScale(problem="")
+    known = px_per_m if px_per_m is not None else drawing.px_per_m
+    wall_px, scale, note = _scale(measured_px, min(rgb.shape[:2]), known, wall_thickness_m)
+    source = "given" if px_per_m is not None else "dimensions" if known else "walls"
+    free = _free_floor(wall_ink, paper, inner, wall_px, scale, goal)
+    printed = drawing.printed_area_m2
+    areas_scale = math.sqrt(free.sum() / printed) if printed else None
+    if source == "walls" and areas_scale is not None:
+        # No dimensions, but the rooms' printed areas fix the scale of the floor found.
+        source, scale, note = "areas", areas_scale, f"from {printed:.1f} m² of printed room areas"
+        free = _free_floor(wall_ink, paper, inner, wall_px, scale, goal)
+    if source == "dimensions":
+        note = f"from {drawing.inliers} of {len(drawing.spans)} dimension spans"
+    _check_plausible(free, scale, source)
+    evidence = ScaleEvidence(
+        drawing=drawing,
+        wall_px=measured_px,
+        walls_px_per_m=measured_px / wall_thickness_m,
+        areas_px_per_m=areas_scale,
+        navigable_m2=float(free.sum()) / scale**2,
     )
-    free = _free_floor(wall_ink, paper, inner, wall_px, px_per_m, goal)
     goal_px, warnings = _goal_centre(goal, free)
     return PlanMask(
         free=free,
-        units_per_px=units_per_m / px_per_m,
-        px_per_m=float(px_per_m),
+        units_per_px=units_per_m / scale,
+        px_per_m=float(scale),
         goal_px=goal_px,
-        warnings=warnings,
-        scale_note=scale_note,
+        warnings=(*_scale_warnings(source, scale, evidence, wall_thickness_m), *warnings),
+        scale_note=note,
+        scale_source=source,
+        evidence=evidence,
+    )
+
+
+def _read_drawing(rgb: np.ndarray, texts: Sequence[Text] | None) -> DrawingScale:
+    """The drawing's dimensions and areas; an OCR that cannot load reads nothing."""
+    if texts is None:
+        try:
+            texts = read_texts(rgb)
+        except OcrUnavailable as error:
+            return DrawingScale(problem=str(error))
+    return read_drawing_scale(rgb, texts)
+
+
+def _check_plausible(free: np.ndarray, px_per_m: float, source: str) -> None:
+    """A `PlanError` when the scale makes the apartment absurdly large or small."""
+    rows, cols = np.nonzero(free)
+    width = (cols.max() - cols.min() + 1) / px_per_m
+    height = (rows.max() - rows.min() + 1) / px_per_m
+    area = free.sum() / px_per_m**2
+    if max(width, height) > MAX_SIDE_M or area < MIN_NAVIGABLE_M2:
+        fix = "check --px-per-m" if source == "given" else "pass --px-per-m"
+        raise PlanError(
+            f"implausible scale {px_per_m:.3g} px/m (from {source}): the apartment would be "
+            f"{width:.3g} x {height:.3g} m with {area:.3g} m² of floor; {fix}"
+        )
+
+
+def _scale_warnings(
+    source: str, px_per_m: float, evidence: ScaleEvidence, wall_thickness_m: float
+) -> tuple[str, ...]:
+    """Say when the scale is a fallback, and when the measured sources disagree."""
+    drawing = evidence.drawing
+    if source == "walls":
+        return (
+            f"{drawing.problem}: scale from the wall thickness "
+            f"({evidence.wall_px:.1f} px taken as {wall_thickness_m:g} m)",
+        )
+    if source == "areas":
+        return (f"{drawing.problem}: scale from the printed room areas",)
+    if evidence.areas_px_per_m is None:
+        return ()
+    gap = px_per_m / evidence.areas_px_per_m - 1
+    if abs(gap) <= MAX_DISAGREEMENT:
+        return ()
+    return (
+        f"scale sources disagree by {abs(gap):.0%}: {px_per_m:.1f} px/m ({source}) against "
+        f"{evidence.areas_px_per_m:.1f} from the printed room areas "
+        f"({evidence.navigable_m2:.1f} m² of floor, {drawing.printed_area_m2:.1f} m² printed)",
     )
 
 
@@ -287,18 +369,19 @@ def _scale(
 ) -> tuple[float, float, str]:
     """(wall thickness that sizes the morphology, px per metre, how the scale was found).
 
-    Without a given scale the measured walls set it, and must be plausible walls.
+    Without a known scale the measured walls set it, and must be plausible walls.
     """
     max_wall_px = MAX_WALL_FRACTION * short_side
     if px_per_m is not None:
         if not MIN_WALL_PX <= wall_px <= max_wall_px:
-            # Trust the given scale for the morphology sizes too.
+            # Trust the known scale for the morphology sizes too.
             wall_px = max(MIN_WALL_PX, min(max_wall_px, wall_thickness_m * px_per_m))
         return wall_px, px_per_m, "given"
     if wall_px < MIN_WALL_PX or wall_px > max_wall_px:
         raise PlanError(
-            f"cannot estimate the scale: measured wall thickness {wall_px:.1f} px is "
-            f"implausible (expected {MIN_WALL_PX:g}-{max_wall_px:.0f} px); pass px_per_m"
+            f"cannot estimate the scale: no legible dimensions and the measured wall "
+            f"thickness {wall_px:.1f} px is implausible (expected {MIN_WALL_PX:g}-"
+            f"{max_wall_px:.0f} px); pass px_per_m"
         )
     px_per_m = wall_px / wall_thickness_m
     if not MIN_PX_PER_M <= px_per_m <= MAX_PX_PER_M:

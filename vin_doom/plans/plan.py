@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vin_doom.plans.dimensions import DrawingScale
+
 #: Map units per metre for plans given in metres (images). The Doom player is
 #: 32 units wide (0.5 m at this scale, robot-sized) and a 0.8 m doorway is 51 units.
 DEFAULT_UNITS_PER_M = 64.0
@@ -22,6 +24,23 @@ PLAN_SUFFIXES = IMAGE_SUFFIXES + GRID_SUFFIXES
 
 class PlanError(ValueError):
     """A plan that cannot become a scene. ``str(error)`` is a one-line reason."""
+
+
+@dataclass(frozen=True)
+class ScaleEvidence:
+    """Every scale an image plan offers, whichever was used.
+
+    ``drawing``: the dimension numbers and room areas read from the image;
+    ``wall_px``: the measured wall thickness and ``walls_px_per_m`` the scale it gives
+    at the assumed wall thickness; ``areas_px_per_m`` the scale at which the floor
+    found has the printed rooms' total area; ``navigable_m2`` that floor at the scale used.
+    """
+
+    drawing: DrawingScale
+    wall_px: float
+    walls_px_per_m: float
+    areas_px_per_m: float | None = None
+    navigable_m2: float | None = None
 
 
 @dataclass(frozen=True)
@@ -39,6 +58,10 @@ class PlanMask:
     goal_px: tuple[float, float] | None = None  # (row, col) of a goal marker
     warnings: tuple[str, ...] = field(default=())
     scale_note: str = ""  # how px_per_m was found, for reports
+    #: Where px_per_m came from: "dimensions", "areas", "walls", "given" ("" for grids).
+    scale_source: str = ""
+    #: What each source says, for `vin inspect` (None for grids).
+    evidence: ScaleEvidence | None = None
 
     def __post_init__(self) -> None:
         if self.free.dtype != bool or self.free.ndim != 2:
