@@ -11,6 +11,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from vin_doom.agents.auxiliary import auxiliary_loss
 from vin_doom.agents.config import A2CConfig
 from vin_doom.agents.learner import gradient_step
 from vin_doom.agents.models import ActorCritic
@@ -73,7 +74,7 @@ def learn(
     gradient clip, Adam step. Returns the logged losses."""
     mask = rollout.valid.flatten().float()
     count = mask.sum().clamp(min=1.0)
-    _, log_prob, entropy, new_value = model.get_action_and_value(
+    _, log_prob, entropy, new_value, predictions = model.evaluate_actions(
         rollout.obs.flatten(0, 1), rollout.actions.flatten()
     )
     advantages = rollout.advantages.flatten()
@@ -89,7 +90,9 @@ def learn(
     policy_loss = -(advantages * log_prob * mask).sum() / count
     value_loss = ((rollout.returns.flatten() - new_value.flatten()) ** 2 * mask).sum() / count
     entropy_mean = (entropy * mask).sum() / count
-    loss = policy_loss + config.vf_coef * value_loss - config.ent_coef * entropy_mean
+    targets = {name: target.flatten(0, 1) for name, target in rollout.targets.items()}
+    aux_loss, aux_logged = auxiliary_loss(predictions, targets, config.aux_weights, mask)
+    loss = policy_loss + config.vf_coef * value_loss - config.ent_coef * entropy_mean + aux_loss
     grad_norm = gradient_step(loss, optimizer, params, config.max_grad_norm)
     return {
         "loss": loss.item(),
@@ -97,6 +100,7 @@ def learn(
         "value_loss": value_loss.item(),
         "entropy": entropy_mean.item(),
         "grad_norm": float(grad_norm),
+        **aux_logged,
     }
 
 

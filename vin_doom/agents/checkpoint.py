@@ -27,12 +27,14 @@ import numpy as np
 import torch
 from torch import nn
 
+from vin_doom.agents.config import AUX_WEIGHTS
 from vin_doom.agents.models import (
     ActorCritic,
     make_model,
     resolve_precision,
     state_dict_mismatch,
 )
+from vin_doom.envs.wrappers import AUX_SIZE
 from vin_doom.files import atomic_path
 
 FORMAT = "vin-doom/a2c-checkpoint"
@@ -169,12 +171,14 @@ def check_resumable_file(data: Mapping[str, Any]) -> None:
 
 
 def build_model(config: Mapping[str, Any]) -> ActorCritic:
-    """The (untrained) model a config describes: ``model``, ``stack``, ``frame_size`` and
-    ``precision`` (fp32 for configs older than it)."""
+    """The (untrained) model a config describes: ``model``, ``stack``, ``frame_size``,
+    ``precision`` (fp32 for configs older than it) and a head per auxiliary loss weighted."""
     size = int(config["frame_size"])
     name, stack = str(config["model"]), int(config["stack"])
     model = make_model(name, in_channels=stack, frame_size=(size, size))
     model.precision = resolve_precision(str(config.get("precision", "fp32")))
+    targets = [t for t, name in AUX_WEIGHTS.items() if float(config.get(name, 0.0)) > 0]
+    model.add_aux_heads({target: AUX_SIZE for target in targets})
     return model
 
 

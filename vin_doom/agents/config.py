@@ -47,6 +47,8 @@ ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
         "normalize_advantages": True,
     },
 }
+#: Auxiliary target (`vin_doom.envs.wrappers.AUX_TARGETS`) -> the field holding its weight.
+AUX_WEIGHTS = {"depth": "aux_depth", "goal": "aux_goal"}
 #: The settings only PPO reads.
 PPO_FIELDS = (
     "gae_lambda",
@@ -135,6 +137,16 @@ class A2CConfig:
     target_kl: float | None = _help(
         None, "PPO: end an update's passes once the approximate KL exceeds this (default off)."
     )
+    aux_depth: float = _help(
+        0.0,
+        "Weight of the auxiliary depth loss: a head predicts a coarse depth map of the frame "
+        "(Mirowski et al. 2017). 0: no head. A loss only; the policy still sees pixels alone.",
+    )
+    aux_goal: float = _help(
+        0.0,
+        "Weight of the auxiliary goal loss: a head predicts where the goal's pixels are (the "
+        "labels buffer). 0: no head.",
+    )
     frame_skip: int = _help(4, "Game frames (tics) per agent step.")
     shaping: float = _help(
         1.0,
@@ -197,6 +209,12 @@ class A2CConfig:
         return Path("runs") / f"{self.model}{algo}-{scene}-s{self.seed}"
 
     @property
+    def aux_weights(self) -> dict[str, float]:
+        """Auxiliary target -> its loss weight, for the targets trained (weight > 0)."""
+        weights = {target: getattr(self, name) for target, name in AUX_WEIGHTS.items()}
+        return {target: weight for target, weight in weights.items() if weight > 0}
+
+    @property
     def steps_per_update(self) -> int:
         """Agent steps per update."""
         resolved = self.resolved()
@@ -242,6 +260,8 @@ class A2CConfig:
                 raise ValueError(f"{name} must be >= 1")
         if not 0 <= self.gae_lambda <= 1:
             raise ValueError("gae_lambda must be in [0, 1]")
+        if any(getattr(self, name) < 0 for name in AUX_WEIGHTS.values()):
+            raise ValueError("auxiliary loss weights must be >= 0")
         if not self.reward_scale > 0:
             raise ValueError("reward_scale must be > 0")
         if self.checkpoint_every < 1 or self.log_every < 1:

@@ -265,7 +265,21 @@ class ActorCritic(nn.Module):
         )
         self.actor = _orthogonal(nn.Linear(hidden_size, self.num_actions), ACTOR_GAIN)
         self.critic = _orthogonal(nn.Linear(hidden_size, 1), CRITIC_GAIN)
+        #: Auxiliary heads (`add_aux_heads`): target name -> a linear map of the hidden layer.
+        self.aux_heads = nn.ModuleDict()
+        self.aux_shapes: dict[str, tuple[int, int]] = {}
         self._precision = "fp32"
+
+    def add_aux_heads(self, shapes: Mapping[str, Sequence[int]]) -> None:
+        """One head per auxiliary target (``name -> (height, width)`` of its map), each a
+        linear map of the shared hidden layer, so that its loss shapes the features the
+        actor and critic read. Added after the other layers: the initial weights of those
+        do not depend on whether there are heads."""
+        hidden_size = self.critic.in_features
+        for name, shape in shapes.items():
+            height, width = (int(s) for s in shape)
+            self.aux_heads[name] = nn.Linear(hidden_size, height * width)
+            self.aux_shapes[name] = (height, width)
 
     @property
     def precision(self) -> str:
@@ -321,11 +335,23 @@ class ActorCritic(nn.Module):
         Samples from the policy when ``action`` is None; otherwise scores the given actions
         (the ``log pi(a_t | s_t)`` of the policy gradient, Eq. 2).
         """
+        action, log_prob, entropy, value, _ = self.evaluate_actions(x, action)
+        return action, log_prob, entropy, value
+
+    def evaluate_actions(
+        self, x: torch.Tensor, action: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
+        """`get_action_and_value` and the auxiliary heads' predictions from the same hidden
+        layer: ``name -> (N, height, width)`` (empty without heads)."""
         hidden = self._hidden(x)
         dist = Categorical(logits=self.actor(hidden))
         if action is None:
             action = dist.sample()
-        return action, dist.log_prob(action), dist.entropy(), self.critic(hidden)
+        predictions = {
+            name: head(hidden).view(-1, *self.aux_shapes[name])
+            for name, head in self.aux_heads.items()
+        }
+        return action, dist.log_prob(action), dist.entropy(), self.critic(hidden), predictions
 
 
 def sample_action(

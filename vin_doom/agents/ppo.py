@@ -21,6 +21,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from vin_doom.agents.auxiliary import auxiliary_loss
 from vin_doom.agents.config import A2CConfig
 from vin_doom.agents.learner import gradient_step
 from vin_doom.agents.models import ActorCritic
@@ -112,11 +113,13 @@ def learn(
         name: getattr(rollout, name).flatten(0, 1)
         for name in ("obs", "actions", "log_probs", "values", "advantages", "returns")
     }
+    targets = {name: target.flatten(0, 1) for name, target in rollout.targets.items()}
     stats: list[dict[str, float]] = []
     for order in rollout.order:
         for indices in minibatches(order, config.num_minibatches):
             minibatch = {name: tensor[indices] for name, tensor in batch.items()}
-            stats.append(_step(model, optimizer, params, minibatch, config))
+            minibatch_targets = {name: target[indices] for name, target in targets.items()}
+            stats.append(_step(model, optimizer, params, minibatch, minibatch_targets, config))
         if config.target_kl is not None and stats[-1]["approx_kl"] > config.target_kl:
             break
     return {name: float(np.mean([s[name] for s in stats])) for name in stats[0]}
@@ -127,10 +130,12 @@ def _step(
     optimizer: torch.optim.Optimizer,
     params: list[nn.Parameter],
     minibatch: dict[str, torch.Tensor],
+    targets: dict[str, torch.Tensor],
     config: A2CConfig,
 ) -> dict[str, float]:
-    """One Adam step on one minibatch: clipped surrogate, (clipped) value loss, entropy bonus."""
-    _, log_prob, entropy, new_value = model.get_action_and_value(
+    """One Adam step on one minibatch: clipped surrogate, (clipped) value loss, entropy
+    bonus, auxiliary losses (`vin_doom.agents.auxiliary`)."""
+    _, log_prob, entropy, new_value, predictions = model.evaluate_actions(
         minibatch["obs"], minibatch["actions"]
     )
     log_ratio = log_prob - minibatch["log_probs"]
@@ -150,7 +155,8 @@ def _step(
         value_loss = torch.max(value_loss, (clipped - returns) ** 2)
     value_loss = 0.5 * value_loss.mean()
     entropy_mean = entropy.mean()
-    loss = policy_loss - config.ent_coef * entropy_mean + config.vf_coef * value_loss
+    aux_loss, aux_logged = auxiliary_loss(predictions, targets, config.aux_weights)
+    loss = policy_loss - config.ent_coef * entropy_mean + config.vf_coef * value_loss + aux_loss
     grad_norm = gradient_step(loss, optimizer, params, config.max_grad_norm)
     with torch.no_grad():  # CleanRL's estimators of KL(old || new) and of the clipped share
         approx_kl = ((ratio - 1) - log_ratio).mean()
@@ -163,4 +169,5 @@ def _step(
         "grad_norm": float(grad_norm),
         "approx_kl": approx_kl.item(),
         "clipfrac": clipfrac.item(),
+        **aux_logged,
     }

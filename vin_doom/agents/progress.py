@@ -30,6 +30,8 @@ PROGRESS_NAME = "progress.csv"
 RECENT_EPISODES = 100
 #: The columns only a PPO update fills (`vin_doom.agents.ppo.learn`): the last ones.
 PPO_COLUMNS = ("approx_kl", "clipfrac")
+#: The auxiliary losses (`vin_doom.agents.auxiliary`), unweighted; empty in a run without.
+AUX_COLUMNS = ("depth_loss", "goal_loss")
 CSV_FIELDS = (
     "update",
     "agent_steps",
@@ -48,6 +50,7 @@ CSV_FIELDS = (
     "entropy",
     "grad_norm",
     *PPO_COLUMNS,
+    *AUX_COLUMNS,
 )
 #: progress.csv column -> TensorBoard tag (the same tags for every agent, CleanRL's).
 TB_TAGS = {
@@ -64,6 +67,8 @@ TB_TAGS = {
     "grad_norm": "losses/grad_norm",
     "approx_kl": "losses/approx_kl",
     "clipfrac": "losses/clipfrac",
+    "depth_loss": "losses/depth_loss",
+    "goal_loss": "losses/goal_loss",
 }
 #: The logger whose messages `log_to_console` shows: this package's.
 PACKAGE_LOGGER = "vin_doom"

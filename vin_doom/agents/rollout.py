@@ -6,7 +6,7 @@ Its own module so that the loop (`vin_doom.agents.trainer`) and the algorithms i
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
 
@@ -34,10 +34,23 @@ class Rollout:
     order: torch.Tensor
     #: The index (from 0) of the update that trains on this rollout: the lr schedule's clock.
     update: int = 0
+    #: Auxiliary targets of each step's observation, ``name -> (num_steps, num_envs, h, w)``
+    #: uint8 (`vin_doom.agents.auxiliary`); empty when no auxiliary loss is trained.
+    targets: dict[str, torch.Tensor] = field(default_factory=dict)
 
     @classmethod
-    def empty(cls, num_steps: int, num_envs: int, obs_shape: tuple[int, ...]) -> Rollout:
+    def empty(
+        cls,
+        num_steps: int,
+        num_envs: int,
+        obs_shape: tuple[int, ...],
+        target_shapes: dict[str, tuple[int, ...]] | None = None,
+    ) -> Rollout:
         shape = (num_steps, num_envs)
+        targets = {
+            name: torch.zeros((*shape, *target), dtype=torch.uint8)
+            for name, target in (target_shapes or {}).items()
+        }
         return cls(
             obs=torch.zeros((*shape, *obs_shape), dtype=torch.uint8),
             actions=torch.zeros(shape, dtype=torch.long),
@@ -50,4 +63,11 @@ class Rollout:
             advantages=torch.zeros(shape),
             returns=torch.zeros(shape),
             order=torch.zeros((0, 0), dtype=torch.long),
+            targets=targets,
         )
+
+    def observe(self, step: int, obs: torch.Tensor, targets: dict[str, torch.Tensor]) -> None:
+        """Store step ``step``'s observation and its auxiliary targets."""
+        self.obs[step] = obs
+        for name, target in targets.items():
+            self.targets[name][step] = target

@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -138,6 +139,7 @@ def make_training_envs(config: A2CConfig) -> VectorEnv:
         stack=config.stack,
         frame_skip=config.frame_skip,
         shaping=config.shaping,
+        targets=tuple(config.aux_weights),
     )
 
 
@@ -155,13 +157,10 @@ def train(
     progress: bool = True,
 ) -> TrainResult:
     """Train ``config.model`` with ``config.algo``; checkpoints and ``progress.csv`` go to the
-    run folder.
-
-    ``resume`` continues the run folder's checkpoint (its config must match ``config`` except
-    for `RESUMABLE_CHANGES`). ``make_envs(config)`` builds the vector env (default
-    `make_training_envs`; it gets the config resolved, `A2CConfig.resolved`). ``progress``
-    shows a bar and the log messages on stderr. Ctrl-C saves a checkpoint, closes the envs
-    and re-raises.
+    run folder. ``resume`` continues the run folder's checkpoint (its config must match
+    ``config`` except for `RESUMABLE_CHANGES`). ``make_envs(config)`` builds the vector env
+    (default `make_training_envs`; it gets the config resolved). ``progress`` shows a bar and
+    the log messages on stderr. Ctrl-C saves a checkpoint, closes the envs and re-raises.
     """
     config.check()
     config = config.resolved()  # the per-algorithm defaults, from here on and in the checkpoint
@@ -171,15 +170,16 @@ def train(
     run = TrainingRun.start(config, resume)
     envs = (make_envs or make_training_envs)(config)  # first: a bad scene leaves no run folder
     n, obs_shape = config.num_envs, (config.stack, config.frame_size, config.frame_size)
+    target_shapes = dict(run.model.aux_shapes)  # a head per weighted auxiliary target
     learner = make_learner(run.model, run.learn, config.overlap)
     policy = traced(learner.actor, torch.zeros((n, *obs_shape), dtype=torch.uint8))
     run.started = time.perf_counter()
     try:
-        _check_envs(envs, n, obs_shape)
+        _check_envs(envs, n, obs_shape, target_shapes)
         run.open_log(resume=resume, bar=progress)
         # Two rollout buffers: with overlap the learner reads one while the envs fill the other.
-        rollouts = [Rollout.empty(config.num_steps, n, obs_shape) for _ in range(2)]
-        next_obs = torch.zeros((n, *obs_shape), dtype=torch.uint8)
+        rollouts = [Rollout.empty(config.num_steps, n, obs_shape, target_shapes) for _ in range(2)]
+        next_obs, next_targets = torch.zeros((n, *obs_shape), dtype=torch.uint8), {}
         next_autoreset = torch.zeros(n, dtype=torch.bool)
         for iteration in range(run.start_update, config.num_updates):
             if iteration == run.start_update or iteration % config.checkpoint_every == 0:
@@ -187,13 +187,13 @@ def train(
                 # starts a new episode from derived seeds.
                 run.record(learner.wait())
                 reset_obs, _ = envs.reset(seed=segment_seeds(config.seed, iteration, n))
-                next_obs = torch.as_tensor(reset_obs)
+                next_obs, next_targets = split_observation(reset_obs)
                 next_autoreset = torch.zeros(n, dtype=torch.bool)
 
             rollout = rollouts[iteration % 2]
             rollout.update = iteration
             for step in range(config.num_steps):  # -- rollout, no gradients ---------------
-                rollout.obs[step] = next_obs
+                rollout.observe(step, next_obs, next_targets)
                 valid = ~next_autoreset  # False: the env autoresets, action ignored
                 rollout.valid[step] = valid
                 with torch.no_grad():
@@ -202,7 +202,7 @@ def train(
                 rollout.log_probs[step] = log_prob
                 rollout.values[step] = value
                 raw_obs, reward, term, trunc, infos = envs.step(action.numpy())
-                next_obs = torch.as_tensor(raw_obs)
+                next_obs, next_targets = split_observation(raw_obs)
                 reward = torch.as_tensor(reward, dtype=torch.float32) * config.reward_scale
                 rollout.rewards[step] = reward * valid
                 rollout.terminated[step] = torch.as_tensor(term) & valid
@@ -396,12 +396,32 @@ def check_resumable(saved: dict[str, Any], config: A2CConfig, path: Path) -> Non
         )
 
 
-def _check_envs(envs: VectorEnv, num_envs: int, obs_shape: tuple[int, ...]) -> None:
+def split_observation(observation: Any) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """A batch of observations -> ``(frames, auxiliary targets)``: an array is frames alone;
+    a Dict (`vin_doom.envs.wrappers.wrap_for_training` with targets) has them under
+    ``"frames"`` and each target under its name."""
+    if not isinstance(observation, dict):
+        return torch.as_tensor(observation), {}
+    targets = {name: torch.as_tensor(v) for name, v in observation.items() if name != "frames"}
+    return torch.as_tensor(observation["frames"]), targets
+
+
+def _check_envs(
+    envs: VectorEnv,
+    num_envs: int,
+    obs_shape: tuple[int, ...],
+    target_shapes: dict[str, tuple[int, int]],
+) -> None:
     if envs.num_envs != num_envs:
         raise ValueError(f"the vector env has {envs.num_envs} envs, the config {num_envs}")
-    shape = tuple(envs.single_observation_space.shape or ())
+    space = envs.single_observation_space
+    spaces_ = dict(space.spaces) if isinstance(space, gym.spaces.Dict) else {"frames": space}
+    shape = tuple(spaces_["frames"].shape or ()) if "frames" in spaces_ else ()
     if shape != obs_shape:
         raise ValueError(f"env observations are {shape}, the model expects {obs_shape}")
+    found = {name: tuple(sub.shape or ()) for name, sub in spaces_.items() if name != "frames"}
+    if found != target_shapes:
+        raise ValueError(f"env auxiliary targets are {found}, the model expects {target_shapes}")
     mode = envs.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
     if mode != AutoresetMode.NEXT_STEP:
         raise ValueError(f"the vector env autoresets in {mode} mode; train expects NEXT_STEP")

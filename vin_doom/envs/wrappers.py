@@ -30,6 +30,7 @@ from gymnasium import spaces
 from gymnasium.wrappers import FrameStackObservation, RecordEpisodeStatistics
 from PIL import Image
 
+from vin_doom.envs.env import LABEL_GOAL
 from vin_doom.plans.sets import DEFAULT_SCENE
 
 #: The paper's preprocessing: 84x84 grayscale frames, 4 stacked.
@@ -37,6 +38,32 @@ TRAINING_SIZE = (84, 84)
 TRAINING_STACK = 4
 #: Luma weights of gymnasium's `GrayscaleObservation` (ITU-R BT.709), as a Pillow matrix.
 _LUMA = (0.2125, 0.7154, 0.0721, 0.0)
+
+
+#: Auxiliary targets a training env can return beside the frames (`wrap_for_training`): what
+#: the model learns to predict from the frames, not what it sees. ``depth``: the depth
+#: buffer; ``goal``: the share of goal pixels (the labels buffer). Each is a coarse map.
+AUX_TARGETS = ("depth", "goal")
+#: (height, width) of each target map: coarse, as Mirowski et al.'s depth head (a few
+#: pixels per direction); a prediction, not a picture.
+AUX_SIZE = (16, 16)
+#: The `VinEnv` observation each target is computed from.
+AUX_SOURCES = {"depth": "depth", "goal": "labels"}
+
+
+def grayscale(rgb: np.ndarray) -> np.ndarray:
+    """uint8 ``(H, W, 3)`` RGB -> ``(H, W)`` grey (gymnasium's luma weights, Pillow's C)."""
+    return np.asarray(Image.fromarray(rgb).convert("L", _LUMA))
+
+
+def resize(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """A uint8 ``(H, W)`` or ``(H, W, C)`` image at ``size = (height, width)``, by area
+    averaging (Pillow's ``BOX`` filter)."""
+    if image.shape[:2] == tuple(size):
+        return image
+    height, width = size
+    resized = Image.fromarray(image).resize((width, height), Image.Resampling.BOX)
+    return np.asarray(resized, dtype=np.uint8).reshape((height, width, *image.shape[2:]))
 
 
 class PixelObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
@@ -73,7 +100,7 @@ class GrayscaleFrame(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         self.observation_space = spaces.Box(0, 255, space.shape[:2], np.uint8)
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
-        return np.asarray(Image.fromarray(observation).convert("L", _LUMA))
+        return grayscale(observation)
 
 
 class ResizeFrame(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
@@ -96,11 +123,60 @@ class ResizeFrame(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         self.observation_space = spaces.Box(0, 255, shape, np.uint8)
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
-        if observation.shape[:2] == self.size:
-            return observation
-        height, width = self.size
-        image = Image.fromarray(observation).resize((width, height), Image.Resampling.BOX)
-        return np.asarray(image, dtype=np.uint8).reshape(self.observation_space.shape)
+        return resize(observation, self.size)
+
+
+class FramesAndTargets(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
+    """`VinEnv`'s Dict -> ``{"frames": (H, W) grey, <target>: AUX_SIZE map, ...}``: the
+    frame as `GrayscaleFrame` and `ResizeFrame` make it, and each of ``targets``
+    (`AUX_TARGETS`) as a uint8 map (depth; goal share x 255)."""
+
+    def __init__(
+        self, env: gym.Env, size: tuple[int, int], targets: tuple[str, ...], key: str = "rgb"
+    ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, size=size, targets=targets, key=key)
+        gym.ObservationWrapper.__init__(self, env)
+        unknown = sorted(set(targets) - set(AUX_TARGETS))
+        if unknown:
+            raise ValueError(f"unknown auxiliary targets {unknown}; choose from {AUX_TARGETS}")
+        space = env.observation_space
+        needed = [key, *(AUX_SOURCES[t] for t in targets)]
+        if not isinstance(space, spaces.Dict) or not set(needed) <= set(space.spaces):
+            raise ValueError(f"FramesAndTargets needs a Dict observing {needed}, got {space}")
+        self.size, self.targets, self.key = tuple(size), tuple(targets), key
+        maps = {t: spaces.Box(0, 255, AUX_SIZE, np.uint8) for t in targets}
+        self.observation_space = spaces.Dict(
+            {"frames": spaces.Box(0, 255, self.size, np.uint8), **maps}
+        )
+
+    def observation(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        out = {"frames": resize(grayscale(observation[self.key]), self.size)}
+        for target in self.targets:
+            source = observation[AUX_SOURCES[target]]
+            if target == "goal":
+                source = np.where(source == LABEL_GOAL, 255, 0).astype(np.uint8)
+            out[target] = resize(source, AUX_SIZE)
+        return out
+
+
+class LatestTargets(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
+    """After a frame stack of `FramesAndTargets`: the frames stay stacked, each target keeps
+    its latest map (what the current frame shows)."""
+
+    def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.ObservationWrapper.__init__(self, env)
+        space = env.observation_space
+        assert isinstance(space, spaces.Dict)
+        self.observation_space = spaces.Dict(
+            {
+                key: sub if key == "frames" else spaces.Box(0, 255, sub.shape[1:], np.uint8)
+                for key, sub in space.spaces.items()
+            }
+        )
+
+    def observation(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return {key: v if key == "frames" else v[-1] for key, v in observation.items()}
 
 
 def wrap_for_training(
@@ -109,15 +185,22 @@ def wrap_for_training(
     size: tuple[int, int] = TRAINING_SIZE,
     stack: int = TRAINING_STACK,
     key: str = "rgb",
+    targets: tuple[str, ...] = (),
 ) -> gym.Env:
     """Dict env -> ``(stack, height, width)`` uint8 grayscale frames + episode statistics.
 
     Works on a `VinEnv` or on ``gymnasium.make("vin_doom/VIN-...")``; the env must
     observe ``key`` (an RGB image). ``info["episode"]`` (return ``r``, length ``l``,
     time ``t``) is added at each episode's end by `RecordEpisodeStatistics`.
+    With ``targets`` (`AUX_TARGETS`; the env observes their `AUX_SOURCES`) an observation
+    is a Dict: the stacked frames under ``"frames"`` and each target's latest map.
     """
     if stack < 1:
         raise ValueError("stack must be >= 1")
+    if targets:
+        env = FramesAndTargets(env, size, targets, key)
+        env = LatestTargets(FrameStackObservation(env, stack))
+        return RecordEpisodeStatistics(env)
     env = PixelObservation(env, key)
     env = GrayscaleFrame(env)
     env = ResizeFrame(env, size)
@@ -131,9 +214,11 @@ def make_training_env(
     size: tuple[int, int] = TRAINING_SIZE,
     stack: int = TRAINING_STACK,
     frame_skip: int = 4,
+    targets: tuple[str, ...] = (),
     **env_kwargs: Any,
 ) -> gym.Env:
-    """A `VinEnv` on ``scene`` that observes only RGB, wrapped by `wrap_for_training`.
+    """A `VinEnv` on ``scene`` that observes only RGB (and the buffers of the auxiliary
+    ``targets``), wrapped by `wrap_for_training`.
 
     A scene set (``"4bed-*"``, ``"1bed-01,1bed-02"``, see `vin_doom.envs.scene.is_scene_set`)
     makes a `vin_doom.envs.scene_set.SceneSetEnv` instead, a scene drawn per episode, under
@@ -144,5 +229,6 @@ def make_training_env(
 
     if "observations" in env_kwargs:
         raise TypeError("make_training_env observes only 'rgb'; use VinEnv for other keys")
-    env = make_scene_env(scene, frame_skip=frame_skip, observations=("rgb",), **env_kwargs)
-    return wrap_for_training(env, size=size, stack=stack)
+    sources = tuple(dict.fromkeys(AUX_SOURCES[t] for t in targets if t in AUX_SOURCES))
+    env = make_scene_env(scene, frame_skip=frame_skip, observations=("rgb", *sources), **env_kwargs)
+    return wrap_for_training(env, size=size, stack=stack, targets=targets)
