@@ -20,14 +20,28 @@ def inspect(
             help="Write the navigable mask here (PNG, plan resolution, white = navigable)."
         ),
     ] = None,
+    overlay: Annotated[
+        Path | None,
+        typer.Option(
+            help="Write the plan with the navigable floor, walls, goal, starts and every "
+            "dimension reading drawn on it (PNG)."
+        ),
+    ] = None,
     units_per_m: UnitsPerM = DEFAULT_UNITS_PER_M,
     px_per_m: PxPerM = None,
 ) -> None:
-    """Show what the converter understood of PLAN: scale, navigable area, pockets, goal."""
+    """Show what the converter understood of PLAN: the scale and its sources (dimension
+    numbers, room areas, wall thickness), the navigable area, pockets and the goal."""
     from vin_doom.build.inspection import inspect_plan
 
     # PlanError and I/O errors alike end in one line naming the plan.
     with one_line_errors(Exception, prefix=f"{plan}: "):
-        report = inspect_plan(plan, units_per_m=units_per_m, px_per_m=px_per_m, mask_out=mask_out)
+        report = inspect_plan(
+            plan,
+            units_per_m=units_per_m,
+            px_per_m=px_per_m,
+            mask_out=mask_out,
+            overlay_out=overlay,
+        )
     for line in report:
         typer.echo(line)

@@ -62,7 +62,7 @@ def test_vin_and_python_m_vin_doom_list_the_same_commands(tmp_path):
     assert installed.returncode == module.returncode == 0, module.stderr
     commands = list(help_panels(installed.stdout)["Commands"])
     assert commands == list(help_panels(module.stdout)["Commands"])
-    assert sorted(commands) == ["build-wads", "eval", "inspect", "plans", "play", "train"]
+    assert sorted(commands) == ["build-wads", "eval", "export", "inspect", "plans", "play", "train"]
 
 
 def test_train_help_has_an_option_for_every_training_setting(tmp_path):

@@ -170,7 +170,7 @@ def test_given_scale_is_used_as_is() -> None:
     mask = _mask(_apartment(), px_per_m=40.0, units_per_m=32.0)
     assert mask.px_per_m == 40.0
     assert mask.units_per_px == pytest.approx(0.8)
-    assert mask.scale_note == "given"
+    assert mask.scale_source == "given" and "--px-per-m" in mask.scale_note
     assert not any("scale" in w for w in mask.warnings)
 
 

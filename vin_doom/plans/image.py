@@ -245,6 +245,8 @@ def image_to_mask(
         free = _free_floor(wall_ink, paper, inner, wall_px, scale, goal)
     if source == "dimensions":
         note = f"from {drawing.inliers} of {len(drawing.spans)} dimension spans"
+    if source == "given":
+        note = "--px-per-m; the drawing's dimensions were not read"
     _check_plausible(free, scale, source)
     evidence = ScaleEvidence(
         drawing=drawing,
@@ -286,7 +288,7 @@ def _check_plausible(free: np.ndarray, px_per_m: float, source: str) -> None:
         fix = "check --px-per-m" if source == "given" else "pass --px-per-m"
         raise PlanError(
             f"implausible scale {px_per_m:.3g} px/m (from {source}): the apartment would be "
-            f"{width:.3g} x {height:.3g} m with {area:.3g} m² of floor; {fix}"
+            f"{width:,.1f} x {height:,.1f} m with {area:,.1f} m² of floor; {fix}"
         )
 
 
