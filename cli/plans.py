@@ -19,9 +19,16 @@ def generate(
     ),
     per_set: Annotated[int, typer.Option(help="Plans per bedroom count (1-4).", min=1)] = 20,
     seed: Annotated[int, typer.Option(help="Seed of the whole set.")] = 0,
+    varied: Annotated[
+        bool,
+        typer.Option(
+            help="Draw each plan in its own style: walls 0.1-0.3 m, four fonts, text sizes, "
+            "room areas printed or not, a few without dimensions."
+        ),
+    ] = False,
 ) -> None:
     """Generate apartment floor plans, drawn like real-estate plans, 1-4 bedrooms."""
     from vin_doom.plans.generator import generate_plan_set
 
-    paths = generate_plan_set(out, per_set=per_set, seed=seed)
+    paths = generate_plan_set(out, per_set=per_set, seed=seed, varied=varied)
     say(f"wrote {len(paths)} plans to {out}/")

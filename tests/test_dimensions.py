@@ -118,7 +118,7 @@ def test_texts_become_spans_areas_and_unmatched_numbers():
     rgb[ink] = 90
     texts = [
         Text("3000", (95, 80, 125, 94)),
-        Text("4000", (235, 80, 265, 94)),
+        Text("40.00", (235, 80, 265, 94)),  # "4000" in a face whose zeros hold a dot
         Text("12.50 m²", (100, 20, 160, 34)),
         Text("2500", (300, 150, 330, 164)),  # nowhere near a line
         Text("Kitchen", (10, 10, 60, 24)),

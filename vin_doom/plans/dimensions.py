@@ -42,6 +42,7 @@ TICK_REACH_PX = (2, 4)
 TICK_HALF_WIDTH_PX = 2
 
 _DIMENSION = re.compile(r"\d{3,5}")
+_DOTTED_ZEROS = re.compile(r"\d{1,3}[.,]0{1,2}")
 # The unit is optional and often misread ("㎡" as "d"): one or two trailing letters pass.
 _AREA = re.compile(r"(\d{1,3}[.,]\d{1,2})\s*(?:m²|m2|㎡|²|平米|平方米|[a-zA-Z]{1,2})?")
 
@@ -144,7 +145,17 @@ def read_drawing_scale(rgb: np.ndarray, texts: Sequence[Text]) -> DrawingScale:
                 spans.append(span)
             continue
         area = parse_area(text.text)
-        if area is not None:
+        if area is None:
+            continue
+        # Zeros with a dot inside (monospace faces) read "2000" as "20.00": such a number
+        # on a dimension line is a dimension. Only whole numbers: tile joints in a room
+        # look like dimension lines too, and "12.34 m²" must stay an area.
+        whole = _DOTTED_ZEROS.fullmatch(text.text.strip())
+        value = parse_dimension(text.text.replace(".", "").replace(",", "")) if whole else None
+        span = match_span(ink, value, text.box) if value is not None else None
+        if span is not None:
+            spans.append(span)
+        else:
             areas.append(Area(area, text.box))
     return fit_scale(spans, unmatched, areas)
 

@@ -21,7 +21,7 @@ Everything is driven by ``numpy.random.default_rng(seed)``: the same
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from itertools import pairwise
 from pathlib import Path
 
@@ -70,6 +70,8 @@ LABEL_TRIES = 40
 # --- walls and openings (metres) ----------------------------------------------
 EXTERIOR_WALL_M = 0.24
 INTERIOR_WALLS_M = (0.12, 0.24)
+#: Thinnest wall a style draws: thinner ones are a few pixels, as thin as text strokes.
+MIN_DRAWN_WALL_M = 0.1
 BALCONY_WALL_M = 0.12
 DOOR_WIDTH_M = (0.8, 0.9)
 ENTRANCE_WIDTH_M = (0.9, 1.0)
@@ -178,6 +180,53 @@ class GeneratedPlan:
     rooms: tuple[Room, ...]
     doors: tuple[Door, ...] = ()
     entrance: Door | None = None
+
+
+@dataclass(frozen=True)
+class DrawingStyle:
+    """How a plan is drawn, independent of its layout and scale: the same seed in two
+    styles gives the same apartment at the same pixels per metre.
+
+    ``interior_wall_m`` None keeps the layout's partition thicknesses, scaled with the
+    outer walls (never under 0.1 m). ``font`` is a TrueType file (None: Pillow's own).
+    """
+
+    exterior_wall_m: float = EXTERIOR_WALL_M
+    interior_wall_m: float | None = None
+    font: str | None = None
+    dim_font_px: int = DIM_FONT_PX
+    label_font_px: int = LABEL_FONT_PX
+    area_font_px: int = AREA_FONT_PX
+    areas: bool = True
+    dimensions: bool = True
+
+
+#: Faces a varied plan is drawn in: Pillow's own and the DejaVu faces matplotlib ships.
+FONT_FACES = (None, "DejaVuSans.ttf", "DejaVuSerif.ttf", "DejaVuSansMono.ttf")
+
+
+def font_path(face: str | None) -> str | None:
+    """The file of one of `FONT_FACES` (None stays Pillow's default font)."""
+    if face is None:
+        return None
+    import matplotlib  # a dependency already; its fonts are the same on every machine
+
+    return str(Path(matplotlib.get_data_path()) / "fonts" / "ttf" / face)
+
+
+def varied_style(seed: int) -> DrawingStyle:
+    """A drawing style drawn from ``seed``: wall thickness 0.1-0.3 m, four faces, several
+    text sizes, room areas printed or not, now and then no dimensions at all."""
+    rng = np.random.default_rng([int(seed) & 0xFFFFFFFFFFFFFFFF, 7])
+    return DrawingStyle(
+        exterior_wall_m=float(rng.choice([0.1, 0.16, 0.24, 0.3])),
+        font=font_path(FONT_FACES[int(rng.integers(len(FONT_FACES)))]),
+        dim_font_px=int(rng.integers(10, 17)),
+        label_font_px=int(rng.integers(12, 16)),
+        area_font_px=int(rng.integers(11, 15)),
+        areas=bool(rng.random() < 0.7),
+        dimensions=bool(rng.random() < 0.9),
+    )
 
 
 # ----------------------------------------------------------------------------
@@ -484,6 +533,33 @@ class _Layout:
     doors: list[tuple[int, int, _Seg, int, int, bool]]  # a, b, seg, start, end, sliding
     entrance: tuple[_Seg, int, int]
     windows: list[tuple[_Seg, int, int, Rect | None]]  # seg, start, end, bay window box
+    style: DrawingStyle = field(default_factory=DrawingStyle)
+
+    @property
+    def exterior_m(self) -> float:
+        return self.style.exterior_wall_m
+
+    def styled(self, style: DrawingStyle) -> _Layout:
+        """This layout drawn in ``style``: wall thicknesses follow its outer walls."""
+        factor = style.exterior_wall_m / EXTERIOR_WALL_M
+        thickness = {}
+        for key, metres in self.thickness.items():
+            if metres == EXTERIOR_WALL_M:  # a balcony's wall is an outer wall
+                thickness[key] = style.exterior_wall_m
+            elif style.interior_wall_m is not None:
+                thickness[key] = style.interior_wall_m
+            else:
+                thickness[key] = max(MIN_DRAWN_WALL_M, metres * factor)
+        return _Layout(
+            self.labels,
+            self.rects,
+            self.segs,
+            thickness,
+            self.doors,
+            self.entrance,
+            self.windows,
+            style,
+        )
 
 
 def _place_opening(
@@ -810,12 +886,14 @@ def _band(
 
 def _seg_thickness(lay: _Layout, seg: _Seg) -> float:
     if seg.other is None:
-        return BALCONY_WALL_M if _kind(lay.labels[seg.room]) == "balcony" else EXTERIOR_WALL_M
+        if _kind(lay.labels[seg.room]) == "balcony":
+            return min(BALCONY_WALL_M, lay.exterior_m)
+        return lay.exterior_m
     return lay.thickness[(min(seg.room, seg.other), max(seg.room, seg.other))]
 
 
-def _font(size: int) -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
-    return ImageFont.load_default(size=size)
+def _font(size: int, path: str | None = None) -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
+    return ImageFont.load_default(size=size) if path is None else ImageFont.truetype(path, size)
 
 
 def _fill_room(
@@ -872,9 +950,12 @@ def _text_centre(
     draw.text((x, y), text, font=font, fill=fill)
 
 
-def _area_text(draw: ImageDraw.ImageDraw, xy: tuple[float, float], area_m2: float) -> None:
+def _area_text(
+    draw: ImageDraw.ImageDraw, xy: tuple[float, float], area_m2: float, style: DrawingStyle
+) -> None:
     """ "12.50 m²" with a drawn superscript (the default font has no ²)."""
-    font, sup = _font(AREA_FONT_PX), _font(SUP_FONT_PX)
+    font = _font(style.area_font_px, style.font)
+    sup = _font(round(style.area_font_px * SUP_FONT_PX / AREA_FONT_PX), style.font)
     text = f"{area_m2:.2f} m"
     left, t, r, b = draw.textbbox((0, 0), text, font=font)
     sw = draw.textlength("2", font=sup)
@@ -935,10 +1016,11 @@ def _render(lay: _Layout, rng: np.random.Generator, size_px: int) -> GeneratedPl
     img = Image.fromarray(arr)
     draw = ImageDraw.Draw(img)
     _draw_windows(draw, lay, px, rng)
-    _draw_bays(draw, px, bay_rects)
+    _draw_bays(draw, px, bay_rects, lay.exterior_m)
     _draw_doors(draw, lay, px, kinds, doors, entrance, rng)
     rooms = _label_rooms(draw, lay, px, boxes, kinds)
-    _dimensions(draw, lay, px, extent, bay_rects)
+    if lay.style.dimensions:
+        _dimensions(draw, lay, px, extent, bay_rects)
     return GeneratedPlan(img, free, px.s, tuple(rooms), tuple(doors), entrance)
 
 
@@ -985,7 +1067,7 @@ def _walls_and_openings(
         door_cuts[r0:r1, c0:c1] = True
         doors.append(Door((a, b), (c0, r0, c1, r1), _width_px(s, (c0, r0, c1, r1)), sliding))
     ent_seg, e0, e1 = lay.entrance
-    ent_rect = _band(px, ent_seg, EXTERIOR_WALL_M, e0, e1, extend=False)
+    ent_rect = _band(px, ent_seg, lay.exterior_m, e0, e1, extend=False)
     entrance = Door((ent_seg.room,), ent_rect, _width_px(ent_seg, ent_rect))
     wall &= ~door_cuts
     ec0, er0, ec1, er1 = ent_rect
@@ -1018,11 +1100,13 @@ def _draw_windows(
                 draw.line((c0, y, c1 - 1, y), fill=WINDOW_LINE)
 
 
-def _draw_bays(draw: ImageDraw.ImageDraw, px: _Px, bay_rects: list[tuple[_Seg, Rect]]) -> None:
+def _draw_bays(
+    draw: ImageDraw.ImageDraw, px: _Px, bay_rects: list[tuple[_Seg, Rect]], wall_m: float
+) -> None:
     """Bay windows: a light box with a seat beyond the outer wall face."""
     for s, r in bay_rects:
         bx0, by0, bx1, by1 = px.x(r[0]), px.y(r[1]), px.x(r[2]), px.y(r[3])
-        t = px.t(EXTERIOR_WALL_M)
+        t = px.t(wall_m)
         # keep the box off the wall itself: it starts at the outer wall face
         if s.vertical:
             if s.normal > 0:
@@ -1073,9 +1157,7 @@ def _draw_doors(
     ec0, er0, ec1, er1 = entrance.rect
     draw.rectangle((ec0, er0, ec1 - 1, er1 - 1), fill=WHITE, outline=THRESHOLD_LINE)
     ent_seg, e0, e1 = lay.entrance
-    _draw_door(
-        draw, px, ent_seg, e0, e1, EXTERIOR_WALL_M, -ent_seg.normal, bool(rng.random() < 0.5)
-    )
+    _draw_door(draw, px, ent_seg, e0, e1, lay.exterior_m, -ent_seg.normal, bool(rng.random() < 0.5))
 
 
 def _draw_sliding_panels(
@@ -1112,19 +1194,20 @@ def _label_rooms(
         else:
             names.append(NAMES[lab])
     rooms = []
-    label_font = _font(LABEL_FONT_PX)
+    label_font = _font(lay.style.label_font_px, lay.style.font)
     for i, (r, box) in enumerate(zip(lay.rects, boxes)):
-        room_w = box[2] - box[0] - px.t(EXTERIOR_WALL_M) - 6
+        room_w = box[2] - box[0] - px.t(lay.exterior_m) - 6
         name = next(
             (n for n in names[i] if n and draw.textlength(n, font=label_font) <= room_w), ""
         )
         rooms.append(Room(names[i][0], kinds[i], box))
         cy, cx = (box[1] + box[3]) / 2, (box[0] + box[2]) / 2
-        wall_m = EXTERIOR_WALL_M
+        wall_m = lay.exterior_m
         area = max(0.0, (r[2] - r[0]) / 100 - wall_m) * max(0.0, (r[3] - r[1]) / 100 - wall_m)
         if name:
             _text_centre(draw, (cx, cy - 8), name, label_font, TEXT)
-        _area_text(draw, (cx, cy + 8), area)
+        if lay.style.areas:
+            _area_text(draw, (cx, cy + 8), area, lay.style)
     return rooms
 
 
@@ -1132,9 +1215,10 @@ def _dimensions(
     draw: ImageDraw.ImageDraw, lay: _Layout, px: _Px, extent: Rect, bay_rects: list
 ) -> None:
     """Segment and overall dimension lines (mm) on all four sides."""
-    font = _font(DIM_FONT_PX)
+    font = _font(lay.style.dim_font_px, lay.style.font)
+    above = lay.style.dim_font_px // 2 + 3  # text centre above its line, clear of it
     ex0, ey0, ex1, ey1 = extent
-    half_wall = px.t(EXTERIOR_WALL_M) // 2 + 2
+    half_wall = px.t(lay.exterior_m) // 2 + 2
     for side in ("t", "b", "l", "r"):
         vertical_line = side in "lr"
         normal = -1 if side in "tl" else 1
@@ -1180,12 +1264,14 @@ def _dimensions(
                 else:
                     if room < tw + 4:
                         continue
-                    _text_centre(draw, (mid, line - 8), text, font, DIM_TEXT)
+                    _text_centre(draw, (mid, line - above), text, font, DIM_TEXT)
 
 
-def generate_plan(bedrooms: int, seed: int, *, size_px: int = 800) -> GeneratedPlan:
+def generate_plan(
+    bedrooms: int, seed: int, *, size_px: int = 800, style: DrawingStyle | None = None
+) -> GeneratedPlan:
     """A random apartment plan with ``bedrooms`` bedrooms (1-4), deterministic in
-    ``(bedrooms, seed, size_px)``."""
+    ``(bedrooms, seed, size_px)``, drawn in ``style`` (default: `DrawingStyle()`)."""
     if bedrooms not in AREA_RANGE_M2:
         raise ValueError(f"bedrooms must be 1-4, got {bedrooms}")
     if size_px < 400:
@@ -1193,7 +1279,7 @@ def generate_plan(bedrooms: int, seed: int, *, size_px: int = 800) -> GeneratedP
     rng = np.random.default_rng([int(seed) & 0xFFFFFFFFFFFFFFFF, bedrooms, size_px])
     for _ in range(MAX_LAYOUT_TRIES):
         try:
-            return _render(_layout(bedrooms, rng), rng, size_px)
+            return _render(_layout(bedrooms, rng).styled(style or DrawingStyle()), rng, size_px)
         except _Reject:
             continue
     raise RuntimeError(f"no valid layout for bedrooms={bedrooms} seed={seed}")  # pragma: no cover
@@ -1204,14 +1290,22 @@ def plan_seed(seed: int, bedrooms: int, index: int) -> int:
     return int(np.random.SeedSequence([int(seed), bedrooms, index]).generate_state(1)[0])
 
 
-def generate_plan_set(out_dir: Path, *, per_set: int = 20, seed: int = 0) -> list[Path]:
-    """Write ``{k}bed-{nn:02d}.png`` for k = 1..4, nn = 1..per_set; return the paths."""
+def generate_plan_set(
+    out_dir: Path, *, per_set: int = 20, seed: int = 0, varied: bool = False
+) -> list[Path]:
+    """Write ``{k}bed-{nn:02d}.png`` for k = 1..4, nn = 1..per_set; return the paths.
+
+    ``varied`` draws each plan in its own `varied_style` (walls, fonts, labels), so the
+    set exercises the scale reader; the shipped ``plans/`` are the plain set.
+    """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     for bedrooms in range(1, 5):
         for n in range(1, per_set + 1):
-            plan = generate_plan(bedrooms, plan_seed(seed, bedrooms, n))
+            one_seed = plan_seed(seed, bedrooms, n)
+            style = varied_style(one_seed) if varied else None
+            plan = generate_plan(bedrooms, one_seed, style=style)
             path = out_dir / f"{bedrooms}bed-{n:02d}.png"
             plan.image.save(path, format="PNG", optimize=False)
             paths.append(path)
