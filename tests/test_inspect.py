@@ -6,6 +6,7 @@ import numpy as np
 from conftest import error_lines, vin
 from PIL import Image, ImageDraw, ImageFont
 
+from vin_doom.doom.scenario import read_scene_info
 from vin_doom.plans.generator import generate_plan
 
 
@@ -58,6 +59,9 @@ def test_inspect_and_build_warn_when_printed_areas_contradict_the_dimensions(tmp
     built = vin("build-wads", "plan.png", "--out", "wads", "--no-view", cwd=tmp_path)
     assert built.returncode == 0, built.stderr
     assert "scale sources disagree" in built.stderr and "plan.png" in built.stderr
+    info = read_scene_info(tmp_path / "wads" / "plan.json")
+    assert info.scale_source == "dimensions"
+    assert any("scale sources disagree" in w for w in info.warnings)
 
 
 def test_an_absurd_given_scale_is_one_error_line_and_no_file(tmp_path):

@@ -172,6 +172,7 @@ def _design_scene(
         units_per_m=options.units_per_m if mask.px_per_m is not None else None,
         linedefs=sum(len(loop) for loop in loops),
         warnings=tuple(warnings),
+        scale_source=mask.scale_source or None,
     )
     return info, loops, warnings
 

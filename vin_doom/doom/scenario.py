@@ -84,6 +84,8 @@ class SceneInfo:
     units_per_m: float | None
     linedefs: int
     warnings: tuple[str, ...]
+    #: Where px_per_m came from ("dimensions", "areas", "walls", "given"; None for grids).
+    scale_source: str | None = None
 
     def to_json(self) -> str:
         free = np.ascontiguousarray(self.grid.free)
@@ -94,6 +96,7 @@ class SceneInfo:
             "scale": {
                 "units_per_m": self.units_per_m,
                 "px_per_m": self.px_per_m,
+                "px_per_m_source": self.scale_source,
                 "cell_units": self.grid.cell,
                 "px_per_cell": self.grid.px_per_cell,
                 "origin_px": list(self.grid.origin_px),
@@ -153,6 +156,7 @@ class SceneInfo:
             placement=placement,
             px_per_m=scale["px_per_m"],
             units_per_m=scale["units_per_m"],
+            scale_source=scale.get("px_per_m_source"),
             linedefs=data["map"]["linedefs"],
             warnings=tuple(data["warnings"]),
         )
