@@ -6,7 +6,7 @@ from typing import Annotated, Any
 
 import typer
 
-from vin_doom.agents.config import ALGOS, MODELS, PRECISIONS, A2CConfig
+from vin_doom.agents.config import ALGOS, DEVICES, MODELS, PRECISIONS, A2CConfig
 
 from .common import one_line_errors, say
 from .settings import Settings, opt, with_settings
@@ -41,6 +41,7 @@ OPTIONS = {
     "model": opt(choices=MODELS),
     "algo": opt(choices=ALGOS),
     "precision": opt(choices=PRECISIONS),
+    "device": opt(choices=DEVICES),
     "frames": opt(min=1),
     "num_envs": opt("--envs", min=1),
     "num_steps": opt("--steps", min=1),

@@ -27,6 +27,8 @@ MODELS = ("a2c", "ts", "ats")
 MODEL_PRECISIONS = ("fp32", "bf16")
 #: What a config may ask for; ``auto`` is bf16 where the CPU has native bfloat16.
 PRECISIONS = ("auto", *MODEL_PRECISIONS)
+#: Where the learner's updates run; ``auto`` is CUDA when torch sees a GPU.
+DEVICES = ("auto", "cpu", "cuda")
 #: Training algorithms: synchronous advantage actor-critic, proximal policy optimisation.
 ALGOS = ("a2c", "ppo")
 #: The one source of the settings whose default is the algorithm's (the fields are None
@@ -174,6 +176,11 @@ class A2CConfig:
         "Arithmetic of the convolutions: bf16 (bfloat16 autocast; the heads, weights and Adam "
         "stay float32), fp32, or auto: bf16 where the CPU has native bfloat16 (AMX/AVX512-BF16).",
     )
+    device: str = _help(
+        "auto",
+        "Where the updates run: cuda, cpu, or auto (cuda when torch sees a GPU). The envs and "
+        "the acting policy stay on the CPU; each update's rollout moves to the device.",
+    )
     overlap: bool = _help(
         True,
         "Train on each rollout in a background thread while the envs collect the next one "
@@ -266,6 +273,8 @@ class A2CConfig:
             raise ValueError("reward_scale must be > 0")
         if self.checkpoint_every < 1 or self.log_every < 1:
             raise ValueError("checkpoint_every and log_every must be >= 1")
+        if self.device not in DEVICES:
+            raise ValueError(f"unknown device {self.device!r}; choose {choices(DEVICES)}")
         if self.precision not in PRECISIONS:
             raise ValueError(f"unknown precision {self.precision!r}; choose {choices(PRECISIONS)}")
         if (self.tutor or self.freeze_tutor) and self.model == "a2c":

@@ -60,11 +60,21 @@ class Learner:
 
 class SyncLearner(Learner):
     """Each update runs in `submit`; a Ctrl-C during it is held until its Adam step is done
-    (a checkpoint never holds half an optimizer step)."""
+    (a checkpoint never holds half an optimizer step). The actor is the model on the CPU;
+    a model on a GPU acts through a CPU copy that takes its weights after each update (a
+    rollout's batch of a few observations is no work for a GPU, and the envs are here)."""
+
+    def __init__(self, model: nn.Module, update: Update) -> None:
+        on_cpu = all(p.device.type == "cpu" for p in model.parameters())
+        super().__init__(model if on_cpu else behaviour_copy(model), update)
+        self._model = model
 
     def submit(self, rollout: Any) -> Losses | None:
         with sigint_deferred():
-            return self._update(rollout)
+            losses = self._update(rollout)
+        if self.actor is not self._model:
+            copy_weights(self._model, self.actor)
+        return losses
 
 
 class ThreadedLearner(Learner):
@@ -109,14 +119,22 @@ def gradient_step(
     return grad_norm
 
 
-def make_learner(model: nn.Module, update: Update, overlap: bool) -> Learner:
-    """`ThreadedLearner` if ``overlap``, else `SyncLearner`."""
-    return (ThreadedLearner if overlap else SyncLearner)(model, update)
+def make_learner(
+    model: nn.Module, update: Update, overlap: bool, actor_precision: str | None = None
+) -> Learner:
+    """`ThreadedLearner` if ``overlap``, else `SyncLearner`; an actor that is a CPU copy of
+    the model computes in ``actor_precision`` (the model's own, on a GPU, may not suit the
+    CPU)."""
+    learner = (ThreadedLearner if overlap else SyncLearner)(model, update)
+    if actor_precision is not None and learner.actor is not model:
+        learner.actor.precision = actor_precision
+    return learner
 
 
 def behaviour_copy(model: nn.Module) -> nn.Module:
-    """A gradient-free copy of ``model`` that collects rollouts while ``model`` learns."""
-    actor = copy.deepcopy(model)
+    """A gradient-free copy of ``model``, on the CPU, that collects rollouts while ``model``
+    learns."""
+    actor = copy.deepcopy(model).to("cpu")
     for p in actor.parameters():
         p.requires_grad_(False)
     return actor

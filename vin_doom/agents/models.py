@@ -56,6 +56,7 @@ __all__ = [
     "count_parameters",
     "make_model",
     "native_bf16",
+    "resolve_device",
     "resolve_precision",
     "sample_action",
     "traced",
@@ -305,7 +306,8 @@ class ActorCritic(nn.Module):
 
     def _hidden(self, x: torch.Tensor) -> torch.Tensor:
         self._check(x)
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self._precision == "bf16"):
+        bf16 = self._precision == "bf16"
+        with torch.autocast(x.device.type, dtype=torch.bfloat16, enabled=bf16):
             features = self.features(x)
         return self.hidden(features.float())
 
@@ -594,9 +596,22 @@ def native_bf16() -> bool:
     return any(bool(capabilities.get(name)) for name in ("avx512_bf16", "amx_bf16", "bf16"))
 
 
-def resolve_precision(precision: str) -> str:
-    """``"auto"`` -> ``"bf16"`` where `native_bf16`, else ``"fp32"``; others as given."""
+def resolve_device(device: str) -> torch.device:
+    """``"auto"`` -> CUDA when torch sees a GPU, else the CPU; ``"cuda"`` without one is a
+    ValueError."""
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device cuda: torch sees no CUDA GPU (use --device cpu or auto)")
+    return torch.device(device)
+
+
+def resolve_precision(precision: str, device: torch.device | str = "cpu") -> str:
+    """``"auto"`` -> ``"bf16"`` where the device computes it natively (`native_bf16` on the
+    CPU; ``torch.cuda.is_bf16_supported`` on a GPU), else ``"fp32"``; others as given."""
     if precision == "auto":
+        if torch.device(device).type == "cuda":
+            return "bf16" if torch.cuda.is_bf16_supported() else "fp32"
         return "bf16" if native_bf16() else "fp32"
     if precision not in PRECISIONS:
         raise ValueError(f"unknown precision {precision!r}; choose {choices(PRECISIONS)}")

@@ -6,6 +6,7 @@ Its own module so that the loop (`vin_doom.agents.trainer`) and the algorithms i
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import torch
@@ -71,3 +72,15 @@ class Rollout:
         self.obs[step] = obs
         for name, target in targets.items():
             self.targets[name][step] = target
+
+    def to(self, device: torch.device) -> Rollout:
+        """This rollout with its tensors on ``device`` (itself when they are there)."""
+        if self.obs.device == device:
+            return self
+        moved = {
+            f.name: getattr(self, f.name).to(device)
+            for f in dataclasses.fields(self)
+            if isinstance(getattr(self, f.name), torch.Tensor)
+        }
+        targets = {name: target.to(device) for name, target in self.targets.items()}
+        return dataclasses.replace(self, **moved, targets=targets)

@@ -61,7 +61,14 @@ from vin_doom.agents.checkpoint import (
 )
 from vin_doom.agents.config import PPO_FIELDS, A2CConfig
 from vin_doom.agents.learner import Losses, make_learner
-from vin_doom.agents.models import ActorCritic, TutorStudentNet, sample_action, traced
+from vin_doom.agents.models import (
+    ActorCritic,
+    TutorStudentNet,
+    resolve_device,
+    resolve_precision,
+    sample_action,
+    traced,
+)
 from vin_doom.agents.progress import (
     PROGRESS_NAME,
     RECENT_EPISODES,
@@ -75,7 +82,7 @@ from vin_doom.agents.rollout import Rollout
 log = logging.getLogger(__name__)
 
 #: Config fields that may differ between a checkpoint and the run that resumes it.
-RESUMABLE_CHANGES = ("frames", "out", "log_every", "torch_threads")
+RESUMABLE_CHANGES = ("frames", "out", "log_every", "torch_threads", "device")
 #: What a checkpoint written before a field existed was trained with.
 VALUES_BEFORE_THE_FIELD = {
     "overlap": False,
@@ -171,7 +178,8 @@ def train(
     envs = (make_envs or make_training_envs)(config)  # first: a bad scene leaves no run folder
     n, obs_shape = config.num_envs, (config.stack, config.frame_size, config.frame_size)
     target_shapes = dict(run.model.aux_shapes)  # a head per weighted auxiliary target
-    learner = make_learner(run.model, run.learn, config.overlap)
+    cpu_precision = resolve_precision(config.precision)  # of an actor copied off a GPU
+    learner = make_learner(run.model, run.learn, config.overlap, cpu_precision)
     policy = traced(learner.actor, torch.zeros((n, *obs_shape), dtype=torch.uint8))
     run.started = time.perf_counter()
     try:
@@ -261,6 +269,7 @@ class TrainingRun:
         """A new run's model (the tutor loaded), or the checkpoint's model, Adam, RNG states
         and counts. Raises `CheckpointError` or ValueError before anything is written."""
         path = config.run_dir / CHECKPOINT_NAME
+        device = resolve_device(config.device)  # first: no GPU for cuda is a ValueError
         torch.manual_seed(config.seed)
         model = build_model(config.as_dict())
         data = load_checkpoint(path) if resume else None
@@ -278,6 +287,8 @@ class TrainingRun:
         if config.freeze_tutor:
             assert isinstance(model, TutorStudentNet)
             model.freeze_tutor()
+        model.to(device)
+        model.precision = resolve_precision(config.precision, device)
         params = [p for p in model.parameters() if p.requires_grad]
         # fused: one kernel per step instead of a loop of elementwise ops per tensor, which
         # would be a large share of a CPU update.
@@ -304,6 +315,7 @@ class TrainingRun:
         index; the learner runs it."""
         for group in self.optimizer.param_groups:
             group["lr"] = self.config.learning_rate(rollout.update)
+        rollout = rollout.to(self.params[0].device)
         return self.algorithm.learn(self.model, self.optimizer, self.params, rollout, self.config)
 
     def elapsed(self) -> float:
