@@ -41,6 +41,8 @@ def test_area_labels_parse_to_square_metres():
     assert parse_area("6.10²") == 6.10
     assert parse_area("5,25㎡") == 5.25
     assert parse_area("17.62d") == 17.62  # "㎡" misread
+    assert parse_area("23.27 m²2") == 23.27
+    assert parse_area("5.69.m²") == 5.69
     for text in ("3600", "Bedroom", "0.10 m²", "999.5"):
         assert parse_area(text) is None, text
 

@@ -43,8 +43,9 @@ TICK_HALF_WIDTH_PX = 2
 
 _DIMENSION = re.compile(r"\d{3,5}")
 _DOTTED_ZEROS = re.compile(r"\d{1,3}[.,]0{1,2}")
-# The unit is optional and often misread ("㎡" as "d"): one or two trailing letters pass.
-_AREA = re.compile(r"(\d{1,3}[.,]\d{1,2})\s*(?:m²|m2|㎡|²|平米|平方米|[a-zA-Z]{1,2})?")
+# The unit is optional and often misread ("㎡" as "d", "m²" as "m²2"): one or two
+# trailing letters pass, and a stray superscript two.
+_AREA = re.compile(r"(\d{1,3}[.,]\d{1,2})\s*(?:m²|m2|㎡|²|平米|平方米|[a-zA-Z]{1,2})?[²2]?")
 
 
 @dataclass(frozen=True)
@@ -119,7 +120,9 @@ def parse_dimension(text: str) -> int | None:
 
 def parse_area(text: str) -> float | None:
     """Square metres from a room-area label ("12.50 m²", "4.28m2", "16.75"), or None."""
-    match = _AREA.fullmatch(text.strip().replace(" ", ""))
+    # A dot between the number and its unit ("5.69.m²") is a speck of noise.
+    cleaned = re.sub(r"(?<=\d)[.,](?=[^\d])", "", text.strip().replace(" ", ""))
+    match = _AREA.fullmatch(cleaned)
     if match is None:
         return None
     value = float(match.group(1).replace(",", "."))
