@@ -177,6 +177,20 @@ def test_absurd_scales_are_errors():
         image_to_mask(rgb, px_per_m=400.0)  # about 1 m² of floor
 
 
+def test_dimensions_that_make_a_doll_s_house_are_an_error():
+    rgb = np.asarray(generate_plan(1, 0).image)
+    from vin_doom.plans.ocr import read_texts
+
+    # Every number a tenth of what is printed: a consistent scale 10x too large.
+    texts = [
+        Text(str(int(t.text) // 10), t.box) if t.text.isdigit() else t for t in read_texts(rgb)
+    ]
+    with pytest.raises(
+        PlanError, match=r"implausible scale .* \(from dimensions\).*pass --px-per-m"
+    ):
+        image_to_mask(rgb, texts=texts)
+
+
 def test_dimensions_and_areas_that_disagree_give_a_warning():
     plan = generate_plan(1, 0)
     rgb = np.asarray(plan.image)
