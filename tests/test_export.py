@@ -125,5 +125,23 @@ def test_cli_export_writes_three_files_and_fails_in_one_line(tmp_path):
     assert missing.returncode == 1
     assert len(error_lines(missing)) == 1 and "nosuch" in missing.stderr
     assert not (tmp_path / "r2").exists()
+    (tmp_path / "a-file").write_text("")
+    blocked = vin("export", "1bed", "--ros", str(tmp_path / "a-file" / "ros"), cwd=tmp_path)
+    assert blocked.returncode == 1
+    (line,) = error_lines(blocked)
+    assert "cannot write to" in line and "Traceback" not in blocked.stderr
     nothing = vin("export", "1bed", cwd=tmp_path)
+
     assert nothing.returncode == 1 and "--ros" in error_lines(nothing)[0]
+
+
+def test_a_failed_export_leaves_no_file(tmp_path, monkeypatch):
+    import vin_doom.build.export as export
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(export.os, "replace", broken)
+    with pytest.raises(RuntimeError):
+        export_ros("1bed-01", tmp_path, wads_dir=SHIPPED_WADS)
+    assert list(tmp_path.iterdir()) == []

@@ -1,6 +1,7 @@
 """`vin export --ros`: a built scene's map for robot software, in metres.
 
-Three files per scene, written whole or not at all:
+Three files per scene, staged and then renamed into place (a failure while writing
+leaves none of them):
 
 - ``<scene>.pgm``: the navigation grid as a binary PGM (P5), one pixel per cell,
   free cells 254 (white), everything else 0 (black, occupied). Row 0 is the
@@ -22,6 +23,9 @@ southwards, y northwards); see `vin_doom.world.grid`.
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,7 +33,6 @@ import numpy as np
 
 from vin_doom.doom.folders import find_scene_config, not_found
 from vin_doom.doom.scenario import SceneInfo, read_scene_info
-from vin_doom.files import write_atomic
 from vin_doom.world.geometry import wall_loops
 
 #: Pixel values: map_server reads occupancy as (255 - p) / 255 when ``negate`` is 0.
@@ -119,17 +122,28 @@ def export_ros(
     if not scale > 0:
         raise ValueError(f"units per metre must be positive, got {scale}")
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     resolution = info.grid.cell / scale
-    # Build every text first: a failure then leaves no file behind.
-    walls = walls_json(info, scale)
-    paths = (out_dir / f"{info.name}.pgm", out_dir / f"{info.name}.yaml")
-    write_atomic(paths[0], pgm_bytes(info.grid.free))
-    write_atomic(out_dir / f"{info.name}.walls.json", walls)
-    write_atomic(paths[1], map_yaml(paths[0].name, resolution))
+    files = {
+        f"{info.name}.pgm": pgm_bytes(info.grid.free),
+        f"{info.name}.yaml": map_yaml(f"{info.name}.pgm", resolution).encode(),
+        f"{info.name}.walls.json": walls_json(info, scale).encode(),
+    }
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        # Staged in one folder and moved into place: the three files appear together.
+        staging = Path(tempfile.mkdtemp(prefix=f".{info.name}-", dir=out_dir))
+    except OSError as error:
+        raise OSError(f"cannot write to {out_dir}: {error.strerror}") from None
+    try:
+        for name, data in files.items():
+            (staging / name).write_bytes(data)
+        for name in files:
+            os.replace(staging / name, out_dir / name)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
     return RosMap(
-        pgm=paths[0],
-        yaml=paths[1],
+        pgm=out_dir / f"{info.name}.pgm",
+        yaml=out_dir / f"{info.name}.yaml",
         walls=out_dir / f"{info.name}.walls.json",
         resolution_m=resolution,
         size_m=tuple(_extent_m(info, scale)),
