@@ -96,6 +96,26 @@ def test_a_plan_without_dimensions_or_areas_falls_back_to_the_walls_and_says_so(
     assert scale == pytest.approx(plan.px_per_m, rel=0.1)  # 0.24 m walls: the guess holds
 
 
+def test_build_wads_says_when_the_scale_is_the_wall_guess(tmp_path):
+    plan = generate_plan(1, 6, style=DrawingStyle(dimensions=False, areas=False))
+    plan.image.save(tmp_path / "bare.png")
+    built = vin("build-wads", "bare.png", "--out", "wads", "--no-view", cwd=tmp_path)
+    assert built.returncode == 0, built.stderr
+    assert "warning: bare.png: no legible dimension numbers" in built.stderr
+    assert '"px_per_m_source": "walls"' in (tmp_path / "wads" / "bare.json").read_text()
+
+
+def test_vin_plans_generate_varied(tmp_path):
+    result = vin("plans", "generate", "out", "--per-set", "1", "--varied", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    written = sorted(p.name for p in (tmp_path / "out").iterdir())
+    assert written == [f"{k}bed-01.png" for k in (1, 2, 3, 4)]
+    expected = generate_plan(2, plan_seed(0, 2, 1), style=varied_style(plan_seed(0, 2, 1)))
+    assert np.array_equal(
+        np.asarray(_read(tmp_path / "out" / "2bed-01.png")), np.asarray(expected.image)
+    )
+
+
 def test_varied_plan_set_differs_from_the_plain_one(tmp_path):
     plain = generate_plan_set(tmp_path / "plain", per_set=1)
     varied = generate_plan_set(tmp_path / "varied", per_set=1, varied=True)
