@@ -19,7 +19,9 @@ convolutions where the CPU has them) and with ``overlap=False, precision="fp32"`
 strictly synchronous float32 A2C that SB3 computes. The ceiling uses vin-doom's vector
 env; SB3 uses its own SubprocVecEnv. Each setup runs ``--repeats`` times, in a rotating
 order so that a slow spell of the machine does not hit one setup only; medians are printed,
-and the ratio's range over the repeats (each repeat's runs side by side).
+and the ratio's range over the repeats (each repeat's runs side by side). `vin train`'s
+PPO (its defaults: 8 envs x 128 steps, the auxiliary losses; and without them) is timed
+in the same rotation and printed beside, not divided by SB3's A2C.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ import os
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -60,20 +63,10 @@ def steady_marks(marks: list[tuple[float, int]], warmup: float) -> list[tuple[fl
     return [m for m in marks if m[1] >= warmup * budget]
 
 
-def vin_rate(
-    frames: int, envs: int, steps: int, overlap: bool, precision: str, warmup: float
-) -> Rate:
+def vin_rate(frames: int, warmup: float, **settings: Any) -> Rate:
+    """`vin train` of the A2C model in 1bed with ``settings`` (`A2CConfig` fields)."""
     out = tempfile.mkdtemp(prefix="vin-train-bench-")
-    config = A2CConfig(
-        model="a2c",
-        scene="1bed",
-        frames=frames,
-        num_envs=envs,
-        num_steps=steps,
-        overlap=overlap,
-        precision=precision,
-        out=out,
-    )
+    config = A2CConfig(model="a2c", scene="1bed", frames=frames, out=out, **settings)
     started = time.perf_counter()
     result = train(config, progress=False)
     seconds = time.perf_counter() - started
@@ -169,16 +162,24 @@ def main() -> None:
     )
     threads = torch.get_num_threads()  # vin train sets 1 for the whole process
     frames, envs, steps, warmup = args.frames, args.envs, args.steps, args.warmup
+    a2c = {"algo": "a2c", "num_envs": envs, "num_steps": steps}
+    ppo = {"algo": "ppo", "log_every": 1}  # its updates are 25x larger: a row each
     setups = {
         "random actions (ceiling)": lambda: random_rate(frames, envs, warmup),
-        "vin train (as installed)": lambda: vin_rate(frames, envs, steps, True, "auto", warmup),
-        "vin train --no-overlap, fp32": lambda: vin_rate(
-            frames, envs, steps, False, "fp32", warmup
+        "vin train --algo a2c": lambda: vin_rate(frames, warmup, **a2c),
+        "vin train --algo a2c --no-overlap, fp32": lambda: vin_rate(
+            frames, warmup, **a2c, overlap=False, precision="fp32"
         ),
         f"SB3 A2C, {threads} threads (default)": lambda: sb3_rate(
             frames, envs, steps, threads, warmup
         ),
         "SB3 A2C, 1 thread": lambda: sb3_rate(frames, envs, steps, 1, warmup),
+        # PPO's own defaults (8 envs x 128 steps, the auxiliary losses): reported, not
+        # compared with SB3's A2C, whose rollout is another shape.
+        "vin train --algo ppo (defaults)": lambda: vin_rate(frames, warmup, **ppo),
+        "vin train --algo ppo, no auxiliary losses": lambda: vin_rate(
+            frames, warmup, **ppo, aux_depth=0.0, aux_goal=0.0
+        ),
     }
     names = list(setups)
     rates: dict[str, list[Rate]] = {name: [] for name in names}
@@ -186,7 +187,7 @@ def main() -> None:
         for name in names[repeat % len(names) :] + names[: repeat % len(names)]:
             rates[name].append(setups[name]())
             torch.set_num_threads(threads)
-    ours, strict = names[1], names[2]
+    ours, strict, sb3 = names[1], names[2], names[3:5]
     for kind in ("steady", "total"):
         fps = {name: [getattr(r, kind) for r in rates[name]] for name in names}
         title = "steady state" if kind == "steady" else "whole run, start-up included"
@@ -195,7 +196,7 @@ def main() -> None:
             runs = " ".join(f"{f:.0f}" for f in fps[name])
             print(f"  {name:34s} {np.median(fps[name]):7.0f}  ({runs})")
         for mine in (ours, strict):
-            for theirs in names[3:]:
+            for theirs in sb3:
                 ratios = np.divide(fps[mine], fps[theirs])
                 print(
                     f"  {mine} / {theirs}: {np.median(fps[mine]) / np.median(fps[theirs]):.2f}x "

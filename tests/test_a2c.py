@@ -77,6 +77,9 @@ def corridor_env(config: dict, scene: str) -> gym.Env:
 def config(tmp_path, name="run", **overrides) -> A2CConfig:
     settings = dict(
         model="a2c",
+        algo="a2c",
+        aux_depth=0.0,  # the corridor has no auxiliary targets (test_auxiliary.py adds one)
+        aux_goal=0.0,
         scene="corridor",
         frames=120 * 2 * 5,  # 120 updates of 2 envs x 5 steps, frame skip 1
         num_envs=2,
@@ -367,9 +370,11 @@ def test_frozen_tutor_is_unchanged_and_loaded(tmp_path):
 def test_config_derives_counts_and_refuses_bad_settings(tmp_path):
     cfg = A2CConfig(frames=1000, num_envs=2, num_steps=5, frame_skip=4)
     assert cfg.frames_per_update == 40 and cfg.num_updates == 25
-    assert str(A2CConfig(model="ts", scene="2bed", seed=1).run_dir) == "runs/ts-2bed-s1"
-    assert str(A2CConfig(model="ats", scene="4bed-*").run_dir) == "runs/ats-4bed-all-s0"
-    assert str(A2CConfig(scene="1bed-01,1bed-0[2-3]").run_dir) == "runs/ats-1bed-01+1bed-0_2-3_-s0"
+    a2c = {"algo": "a2c"}  # a2c runs keep their folder names; ppo's (the default) add -ppo
+    assert str(A2CConfig(model="ts", scene="2bed", seed=1, **a2c).run_dir) == "runs/ts-2bed-s1"
+    assert str(A2CConfig(model="ats", scene="4bed-*").run_dir) == "runs/ats-ppo-4bed-all-s0"
+    scene = "1bed-01,1bed-0[2-3]"
+    assert str(A2CConfig(scene=scene, **a2c).run_dir) == "runs/ats-1bed-01+1bed-0_2-3_-s0"
     assert "game frames" in A2CConfig.help("frames")
     with pytest.raises(ValueError, match="need a ts or ats model"):
         run(config(tmp_path, model="a2c", freeze_tutor=True))

@@ -111,7 +111,7 @@ def test_loss_by_hand():
 
 
 def test_a_weight_adds_its_head_and_leaves_the_other_weights_as_they_were():
-    plain = A2CConfig(model="ats").as_dict()
+    plain = A2CConfig(model="ats", algo="a2c").as_dict()  # a2c: no auxiliary loss by default
     torch.manual_seed(0)
     without = build_model(plain)
     torch.manual_seed(0)
@@ -155,7 +155,7 @@ def test_the_depth_head_learns_and_the_agent_still_does(tmp_path, algo):
     updates = 60
     cfg = config(
         tmp_path, algo, algo=algo, aux_depth=1.0, frames=updates * 40, num_envs=4,
-        num_steps=10, num_minibatches=2, log_every=5,
+        num_steps=10, num_minibatches=2, log_every=5, reward_scale=1.0,
     )  # fmt: skip
     result = train(cfg, make_envs=depth_corridors, progress=False)
     rows = csv.DictReader((tmp_path / algo / "progress.csv").open())

@@ -32,8 +32,10 @@ from vin_doom.experiments.results import read_curve
 
 
 def ppo(tmp_path, name="run", **overrides) -> A2CConfig:
-    """test_a2c's corridor config trained with PPO: 2 envs x 5 steps, 2 minibatches."""
-    return config(tmp_path, name, **{"algo": "ppo", "num_minibatches": 2, **overrides})
+    """test_a2c's corridor config trained with PPO: 2 envs x 5 steps, 2 minibatches; the
+    corridor's rewards are of order 1 already (PPO's default scale is for the VIN env's)."""
+    settings = {"algo": "ppo", "num_minibatches": 2, "reward_scale": 1.0, **overrides}
+    return config(tmp_path, name, **settings)
 
 
 # -- the advantage estimate ---------------------------------------------------------------
@@ -254,10 +256,11 @@ def test_algo_picks_its_defaults_and_an_explicit_value_wins(tmp_path):
             ALGO_DEFAULTS[algo]
         )
     assert (A2CConfig().lr, A2CConfig().num_envs, A2CConfig().num_steps) == (None, None, None)
+    assert A2CConfig().algo == "ppo"  # the default, since it learns where A2C did not
     ppo_config = A2CConfig(algo="ppo", frames=8 * 128 * 4 * 10)
     assert ppo_config.resolved().lr == 2.5e-4 and ppo_config.as_dict()["num_steps"] == 128
     assert ppo_config.steps_per_update == 8 * 128 and ppo_config.num_updates == 10
-    assert A2CConfig(frames=2 * 20 * 4 * 10).num_updates == 10  # a2c: 2 envs x 20 steps
+    assert A2CConfig(algo="a2c", frames=2 * 20 * 4 * 10).num_updates == 10  # 2 envs x 20 steps
     explicit = A2CConfig(algo="ppo", lr=1e-3, num_envs=3, anneal_lr=False).resolved()
     assert (explicit.lr, explicit.num_envs, explicit.num_steps) == (1e-3, 3, 128)
     assert explicit.learning_rate(5) == 1e-3 and not explicit.anneal_lr
@@ -269,6 +272,8 @@ def test_algo_picks_its_defaults_and_an_explicit_value_wins(tmp_path):
     assert "Default: a2c 7e-4, ppo 2.5e-4." in A2CConfig.help("lr")
     saved = load_checkpoint(run(ppo(tmp_path, frames=20, lr=None)).checkpoint)["config"]
     assert saved["lr"] == 2.5e-4 and saved["normalize_advantages"] is True  # resolved
+    assert A2CConfig().aux_weights == {"depth": 1.0, "goal": 1.0}
+    assert A2CConfig(algo="a2c").aux_weights == {}
 
 
 def test_checkpoints_from_before_algo_resume_as_a2c(tmp_path):

@@ -193,7 +193,9 @@ def test_train_on_a_set_then_eval_each_scene(in_tmp_cwd, monkeypatch):
         )
 
     run = in_tmp_cwd / "run"
-    config = A2CConfig(model="a2c", scene=PAIR, frames=40, num_envs=1, num_steps=5, out=str(run))
+    config = A2CConfig(
+        model="a2c", algo="a2c", scene=PAIR, frames=40, num_envs=1, num_steps=5, out=str(run)
+    )
     result = train(config, make_envs=envs, progress=False)
     assert result.checkpoint.is_file() and result.game_frames == 40
 

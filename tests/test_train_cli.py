@@ -124,15 +124,18 @@ def test_train_algo_ppo_takes_ppo_s_defaults_and_explicit_values_win(monkeypatch
     monkeypatch.setattr(trainer, "train", fake_train)
     monkeypatch.setattr(scenes, "build_missing", lambda scene: None)
     out = ["--out", str(tmp_path)]
-    for args in (["--algo", "ppo"], ["--algo", "ppo", "--lr", "1e-3", "--envs", "3"], []):
+    runs = (["--algo", "ppo"], ["--algo", "ppo", "--lr", "1e-3", "--envs", "3"], ["--algo", "a2c"])
+    for args in (*runs, []):
         result = CliRunner().invoke(app, ["train", *args, *out])
         assert result.exit_code == 0, result.output
-    ppo, explicit, a2c = (config.resolved() for config in seen)
+    ppo, explicit, a2c, default = (config.resolved() for config in seen)
+    assert default == ppo  # PPO is the default algorithm
     assert ppo.algo == "ppo" and type(ppo.algo) is str
     assert {name: getattr(ppo, name) for name in ALGO_DEFAULTS["ppo"]} == ALGO_DEFAULTS["ppo"]
     assert (ppo.lr, ppo.num_envs, ppo.num_steps) == (2.5e-4, 8, 128)
     assert (explicit.lr, explicit.num_envs, explicit.num_steps) == (1e-3, 3, 128)
     assert (a2c.algo, a2c.lr, a2c.num_envs, a2c.num_steps) == ("a2c", 7e-4, 2, 20)
+    assert (a2c.reward_scale, a2c.aux_weights) == (1.0, {})
     ppo_args = [
         "--algo", "ppo", "--gae-lambda", "0.9", "--clip-coef", "0.2", "--update-epochs", "3",
         "--num-minibatches", "2", "--no-clip-vloss", "--target-kl", "0.02", "--no-anneal-lr",

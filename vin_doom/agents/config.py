@@ -40,6 +40,9 @@ ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
         "lr": 7e-4,
         "anneal_lr": False,
         "normalize_advantages": False,
+        "reward_scale": 1.0,
+        "aux_depth": 0.0,
+        "aux_goal": 0.0,
     },
     "ppo": {
         "num_envs": 8,
@@ -47,6 +50,9 @@ ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
         "lr": 2.5e-4,
         "anneal_lr": True,
         "normalize_advantages": True,
+        "reward_scale": 0.1,
+        "aux_depth": 1.0,
+        "aux_goal": 1.0,
     },
 }
 #: Auxiliary target (`vin_doom.envs.wrappers.AUX_TARGETS`) -> the field holding its weight.
@@ -95,7 +101,7 @@ class A2CConfig:
 
     model: str = _help("ats", "Agent: a2c, ts (tutor-student) or ats (attention tutor-student).")
     algo: str = _help(
-        "a2c", "Training algorithm: a2c (n-step returns) or ppo (GAE, clipped surrogate)."
+        "ppo", "Training algorithm: a2c (n-step returns) or ppo (GAE, clipped surrogate)."
     )
     scene: str = _help("1bed", "Scene to train in: a canonical scene (1bed) or a plan (4bed-07).")
     frames: int = _help(
@@ -111,8 +117,8 @@ class A2CConfig:
         "learner needs to keep up with the envs).",
     )
     gamma: float = _help(0.99, "Discount factor.")
-    reward_scale: float = _help(
-        1.0,
+    reward_scale: float | None = _per_algo(
+        "reward_scale",
         "Factor on the rewards the learner sees (not on the logged returns): PPO's value clip "
         "and the gradient clip assume returns of order 1, and the env's are of order 10.",
     )
@@ -139,13 +145,13 @@ class A2CConfig:
     target_kl: float | None = _help(
         None, "PPO: end an update's passes once the approximate KL exceeds this (default off)."
     )
-    aux_depth: float = _help(
-        0.0,
+    aux_depth: float | None = _per_algo(
+        "aux_depth",
         "Weight of the auxiliary depth loss: a head predicts a coarse depth map of the frame "
         "(Mirowski et al. 2017). 0: no head. A loss only; the policy still sees pixels alone.",
     )
-    aux_goal: float = _help(
-        0.0,
+    aux_goal: float | None = _per_algo(
+        "aux_goal",
         "Weight of the auxiliary goal loss: a head predicts where the goal's pixels are (the "
         "labels buffer). 0: no head.",
     )
@@ -218,7 +224,8 @@ class A2CConfig:
     @property
     def aux_weights(self) -> dict[str, float]:
         """Auxiliary target -> its loss weight, for the targets trained (weight > 0)."""
-        weights = {target: getattr(self, name) for target, name in AUX_WEIGHTS.items()}
+        resolved = self.resolved()
+        weights = {target: getattr(resolved, name) for target, name in AUX_WEIGHTS.items()}
         return {target: weight for target, weight in weights.items() if weight > 0}
 
     @property
@@ -267,9 +274,9 @@ class A2CConfig:
                 raise ValueError(f"{name} must be >= 1")
         if not 0 <= self.gae_lambda <= 1:
             raise ValueError("gae_lambda must be in [0, 1]")
-        if any(getattr(self, name) < 0 for name in AUX_WEIGHTS.values()):
+        if any(getattr(resolved, name) < 0 for name in AUX_WEIGHTS.values()):
             raise ValueError("auxiliary loss weights must be >= 0")
-        if not self.reward_scale > 0:
+        if not resolved.reward_scale > 0:
             raise ValueError("reward_scale must be > 0")
         if self.checkpoint_every < 1 or self.log_every < 1:
             raise ValueError("checkpoint_every and log_every must be >= 1")

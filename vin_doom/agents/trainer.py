@@ -91,6 +91,8 @@ VALUES_BEFORE_THE_FIELD = {
     "algo": "a2c",
     "anneal_lr": False,
     "reward_scale": 1.0,
+    "aux_depth": 0.0,
+    "aux_goal": 0.0,
     # Every run was A2C then, which reads none of PPO's settings: as good as their defaults.
     **{name: A2CConfig.default(name) for name in PPO_FIELDS},
 }
