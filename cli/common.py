@@ -6,6 +6,7 @@ Nothing here imports torch or ViZDoom: ``vin --help`` imports every command modu
 from __future__ import annotations
 
 import contextlib
+import signal
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Annotated, NoReturn
@@ -38,14 +39,37 @@ def fail(message: str) -> NoReturn:
     raise typer.Exit(1)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, inside `terminate_as_interrupt`: a KeyboardInterrupt, so that what saves and
+    cleans up on Ctrl-C does so on a scheduler's stop too (Slurm, Kubernetes, systemd)."""
+
+
+@contextlib.contextmanager
+def terminate_as_interrupt() -> Iterator[None]:
+    """Inside, SIGTERM raises `Terminated` in the main thread (exit code 143 through
+    `one_line_errors`)."""
+
+    def interrupt(number: int, frame: object) -> None:
+        raise Terminated
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 @contextlib.contextmanager
 def one_line_errors(*errors: type[BaseException], prefix: str = "") -> Iterator[None]:
     """Turn ``errors`` (and ValueError, FileNotFoundError) raised inside into one ``error:``
-    line and exit code 1, and Ctrl-C into exit code 130 without a traceback."""
+    line and exit code 1, Ctrl-C into exit code 130 and `Terminated` into 143 (128 + the
+    signal), without a traceback."""
     try:
         yield
     except (ValueError, FileNotFoundError, *errors) as error:
         fail(f"{prefix}{error}")
+    except Terminated:
+        raise typer.Exit(128 + signal.SIGTERM) from None
     except KeyboardInterrupt:
         raise typer.Exit(130) from None
 

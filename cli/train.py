@@ -8,7 +8,7 @@ import typer
 
 from vin_doom.agents.config import ALGOS, DEVICES, MODELS, PRECISIONS, A2CConfig
 
-from .common import one_line_errors, say
+from .common import one_line_errors, say, terminate_as_interrupt
 from .settings import Settings, opt, with_settings
 
 #: The help panel of the hyperparameters rarely changed (after the everyday options).
@@ -67,7 +67,7 @@ def train(
 
     config = A2CConfig(**TRAINING.values(settings))
     preload_worker_modules()
-    with one_line_errors(CheckpointError):
+    with one_line_errors(CheckpointError), terminate_as_interrupt():
         build_missing(config.scene)  # once, before any env worker starts
         result = run_training(config, resume=resume)
     say(

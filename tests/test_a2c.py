@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import signal
+import time
 
 import gymnasium as gym
 import numpy as np
@@ -22,6 +25,7 @@ from vin_doom.agents.checkpoint import (
 )
 from vin_doom.agents.config import A2CConfig
 from vin_doom.agents.evaluate import evaluate, wilson_interval
+from vin_doom.agents.learner import signals_deferred
 from vin_doom.agents.trainer import train
 
 LENGTH = 6  # corridor cells; the goal is the last one
@@ -415,3 +419,27 @@ def test_wilson_interval():
     low, high = wilson_interval(5, 10)
     assert low == pytest.approx(0.2366, abs=1e-3) and high == pytest.approx(0.7634, abs=1e-3)
     assert all(math.isnan(v) for v in wilson_interval(0, 0))
+
+
+class Stopped(Exception):
+    pass
+
+
+@pytest.mark.parametrize("number", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_during_an_update_waits_for_its_end(number):
+    """`SyncLearner`'s update is never cut in half: a Ctrl-C or a handled SIGTERM reaches
+    its handler once the block is done."""
+
+    def stop(signum, frame):
+        raise Stopped
+
+    previous = signal.signal(number, stop)
+    try:
+        finished = False
+        with pytest.raises(Stopped), signals_deferred():
+            os.kill(os.getpid(), number)
+            time.sleep(0.05)  # the handler would have run by now
+            finished = True
+        assert finished and signal.getsignal(number) is stop
+    finally:
+        signal.signal(number, previous)

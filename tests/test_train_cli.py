@@ -3,6 +3,12 @@
 from __future__ import annotations
 
 import csv
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
@@ -67,6 +73,37 @@ def test_train_unknown_scene_is_one_error_line(tmp_path):
     assert error_lines(result) == [result.stderr.strip()], result.stderr
     assert "scene 'nosuch' not found" in result.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+@pytest.mark.engine
+def test_sigterm_saves_a_checkpoint_that_resumes(tmp_path):
+    """A scheduler's stop (SIGTERM) saves as Ctrl-C does: exit 143, a checkpoint, --resume."""
+    run = tmp_path / "run"
+    executable = shutil.which("vin") or str(Path(sys.executable).with_name("vin"))
+    args = [
+        "train", "--algo", "a2c", "--model", "a2c", "--scene", "1bed", "--envs", "2",
+        "--steps", "5", "--log-every", "1", "--checkpoint-every", "100000", "--out", str(run),
+    ]  # fmt: skip
+    process = subprocess.Popen(
+        [executable, *args, "--frames", "10000000"], cwd=tmp_path, stderr=subprocess.PIPE,
+        text=True,
+    )  # fmt: skip
+    progress = run / "progress.csv"
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and process.poll() is None:
+        if progress.exists() and len(progress.read_text().splitlines()) >= 4:  # 3 updates
+            break
+        time.sleep(0.5)
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=120)
+    assert process.returncode == 143, stderr
+    assert "continue with --resume" in stderr and "Traceback" not in stderr
+    saved = torch.load(run / "checkpoint.pt", weights_only=True)["update"]
+    assert saved >= 3
+    frames = (saved + 2) * 2 * 5 * 4  # two more updates
+    result = vin(*args, "--frames", str(frames), "--resume", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert torch.load(run / "checkpoint.pt", weights_only=True)["update"] == saved + 2
 
 
 def test_train_options_land_in_their_config_fields(monkeypatch, tmp_path):

@@ -70,7 +70,7 @@ class SyncLearner(Learner):
         self._model = model
 
     def submit(self, rollout: Any) -> Losses | None:
-        with sigint_deferred():
+        with signals_deferred():
             losses = self._update(rollout)
         if self.actor is not self._model:
             copy_weights(self._model, self.actor)
@@ -150,16 +150,27 @@ def copy_weights(source: nn.Module, target: nn.Module) -> None:
 
 
 @contextlib.contextmanager
-def sigint_deferred() -> Iterator[None]:
-    """Hold a Ctrl-C until the block is done (main thread only), then raise it."""
+def signals_deferred() -> Iterator[None]:
+    """Hold a Ctrl-C (and a SIGTERM that Python handles, as `vin train`'s does) until the
+    block is done (main thread only), then hand it to the handler it was meant for."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    held = [signal.SIGINT]
+    if callable(signal.getsignal(signal.SIGTERM)):
+        held.append(signal.SIGTERM)
     received: list[int] = []
-    previous = signal.signal(signal.SIGINT, lambda number, frame: received.append(number))
+    previous = {
+        number: signal.signal(number, lambda number, frame: received.append(number))
+        for number in held
+    }
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for number, handler in previous.items():
+            signal.signal(number, handler)
     if received:
+        handler = previous[received[0]]
+        if callable(handler):
+            handler(received[0], None)
         raise KeyboardInterrupt
