@@ -32,7 +32,7 @@ MODELS = ",".join(DEFAULTS.models)
 TRAINING = Settings(
     A2CConfig,
     OPTIONS,
-    fields=("frames", "num_steps", "freeze_tutor"),
+    fields=("frames", "algo", "num_steps", "shaping", "freeze_tutor"),
     defaults=DEFAULTS.train,
     panel=PANEL,
 )

@@ -97,11 +97,14 @@ def test_cli_experiment_options_land_in_the_config(tmp_path: Path, monkeypatch) 
         "eval", "--transfer", "2bed:1bed, 3bed:1bed", "--frames", "1000", "--envs", "1",
         "--steps", "5", "--freeze-tutor", "--tutor-frames", "2000", "--seeds", "2",
         "--models", "a2c,ats", "--jobs", "2", "--threshold", "0.7", "--episodes", "7",
-        "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "t"),
+        "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "t"), "--algo", "a2c",
+        "--shaping", "0",
     ]  # fmt: skip
     result = CliRunner().invoke(app, args)
     assert result.exit_code == 0, result.output
-    train = A2CConfig(frames=1000, num_envs=1, num_steps=5, freeze_tutor=True)
+    train = A2CConfig(
+        frames=1000, num_envs=1, num_steps=5, freeze_tutor=True, algo="a2c", shaping=0.0
+    )
     assert seen["config"] == ExperimentConfig(
         train=train, tutor_frames=2000, seeds=2, models=("a2c", "ats"), threshold=0.7,
         eval_episodes=7, jobs=2, runs_dir=tmp_path / "runs",
