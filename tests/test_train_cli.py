@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import os
 import shutil
 import signal
 import subprocess
@@ -184,3 +185,37 @@ def test_train_algo_ppo_takes_ppo_s_defaults_and_explicit_values_win(monkeypatch
     )  # fmt: skip
     assert CliRunner().invoke(app, ["train", "--algo", "dqn"]).exit_code == 2
     assert CliRunner().invoke(app, ["train", "--update-epochs", "0"]).exit_code == 2
+
+
+def descendants(pid: int) -> set[int]:
+    """Every live process below ``pid`` (the env workers sit under the fork server)."""
+    listing = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout
+    children = set(map(int, listing.split()))
+    return children.union(*(descendants(child) for child in children))
+
+
+@pytest.mark.engine
+def test_training_goes_on_when_an_engine_dies(tmp_path):
+    from test_env_api import cmdline, wait_gone
+
+    run = tmp_path / "run"
+    executable = shutil.which("vin") or str(Path(sys.executable).with_name("vin"))
+    args = [
+        "train", "--algo", "a2c", "--model", "a2c", "--scene", "1bed", "--envs", "2",
+        "--steps", "5", "--log-every", "1", "--frames", "16000", "--out", str(run),
+    ]  # fmt: skip
+    process = subprocess.Popen([executable, *args], cwd=tmp_path, stderr=subprocess.PIPE, text=True)
+    progress = run / "progress.csv"
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and process.poll() is None:
+        if progress.exists() and len(progress.read_text().splitlines()) >= 4:
+            break
+        time.sleep(0.2)
+    below = descendants(process.pid)
+    engines = sorted(p for p in below if Path(cmdline(p).split(" ")[0]).name == "vizdoom")
+    assert len(engines) == 2, engines
+    os.kill(engines[0], signal.SIGKILL)
+    assert not wait_gone({engines[0]})
+    _, stderr = process.communicate(timeout=300)
+    assert process.returncode == 0, stderr
+    assert "it goes on with a new engine" in stderr and "400 updates" in stderr

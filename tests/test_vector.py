@@ -355,3 +355,29 @@ def test_killed_worker_takes_its_engine_and_raises(in_tmp_cwd):
     with pytest.raises(WorkerError, match="died"):
         envs.step(np.array([1]))
     assert not wait_gone(engines | {worker}), "the engine outlived its killed worker"
+
+
+@pytest.mark.engine
+def test_a_killed_engine_ends_its_episode_and_the_next_has_a_new_engine(in_tmp_cwd):
+    envs = make_vector_env("1bed", 2, seed=0, workers=2)
+    try:
+        envs.reset(seed=[1, 2])
+        envs.step(np.array([1, 1]))
+        worker = envs.processes[0].pid
+        (engine,) = vizdoom_children(worker)
+        before = envs.step(np.array([0, 0]))[0].copy()
+        os.kill(engine, signal.SIGKILL)
+        assert not wait_gone({engine})
+        obs, reward, terminated, truncated, infos = envs.step(np.array([0, 0]))
+        assert truncated[0] and not terminated[0] and reward[0] == 0.0
+        assert np.array_equal(obs[0], before[0])  # the last observation, to bootstrap from
+        assert infos["_engine_crashed"].tolist() == [True, False]
+        assert f"pid {engine}" in infos["engine_crashed"][0]
+        obs, _, terminated, truncated, infos = envs.step(np.array([0, 0]))  # env 0 resets
+        assert not (terminated[0] or truncated[0]) and "_engine_crashed" not in infos
+        (new,) = vizdoom_children(worker)
+        assert new != engine
+        for _ in range(3):
+            envs.step(np.array([0, 2]))
+    finally:
+        envs.close()

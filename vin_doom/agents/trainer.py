@@ -36,7 +36,7 @@ import contextlib
 import logging
 import time
 from collections import deque
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -218,7 +218,7 @@ def train(
                 rollout.terminated[step] = torch.as_tensor(term) & valid
                 rollout.truncated[step] = torch.as_tensor(trunc) & valid
                 next_autoreset = rollout.terminated[step] | rollout.truncated[step]
-                run.add_episodes(finished_episodes(infos, next_autoreset.numpy()))
+                run.add_step_infos(infos, next_autoreset.numpy())
             with torch.no_grad():  # -- advantages: n-step returns (a2c) or GAE (ppo) -----
                 next_value = policy(next_obs)[1].flatten()
             run.algorithm.estimate(rollout, next_value, config)
@@ -324,11 +324,15 @@ class TrainingRun:
         """Seconds of training, those before the resumed checkpoint included."""
         return self.wall_before + time.perf_counter() - self.started
 
-    def add_episodes(self, finished: Iterable[list[float]]) -> None:
-        """Count the episodes that ended (`finished_episodes`) into the logged statistics."""
-        for episode in finished:
+    def add_step_infos(self, infos: dict[str, Any], done: np.ndarray) -> None:
+        """Count the episodes that ended at a step (`finished_episodes`) into the logged
+        statistics, and say so when an env lost its engine (the vector env starts a new one;
+        that episode is not counted)."""
+        for episode in finished_episodes(infos, done):
             self.recent.append(episode)
             self.episodes += 1
+        for i in np.flatnonzero(infos.get("_engine_crashed", [])):
+            log.warning("env %d: %s; it goes on with a new engine", i, infos["engine_crashed"][i])
 
     def open_log(self, *, resume: bool, bar: bool) -> None:
         """Start ``progress.csv`` (resuming: keep its rows up to the checkpoint), TensorBoard

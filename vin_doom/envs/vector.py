@@ -59,6 +59,7 @@ from gymnasium.vector.utils import (
     read_from_shared_memory,
 )
 
+from vin_doom.doom.engine import EngineCrashedError
 from vin_doom.plans.sets import DEFAULT_SCENE
 
 DEFAULT_CONTEXT = "forkserver"
@@ -143,7 +144,10 @@ class VinVectorEnv(VectorEnv):
     every env's info every step costs CPU that nothing (the trainer included) uses.
     ``all_infos=True`` returns every step's infos, exactly what `SyncVectorEnv` gives.
 
-    An exception in an env is raised here as the same exception, the worker's
+    An engine that dies during a step (`EngineCrashedError`) ends that env's episode:
+    the step comes back truncated, with reward 0, the previous observation and
+    ``info["engine_crashed"]`` (the error), and the autoreset step starts a new engine.
+    Any other exception in an env is raised here as the same exception, the worker's
     traceback as its ``__cause__``; the worker lives on (``reset()`` to go on, the
     envs of that step are in an undefined state). A worker that dies, or does not
     answer within ``timeout`` seconds, raises `WorkerError` and closes the vector
@@ -660,7 +664,16 @@ class _WorkerEnvs:
                 reward, term, trunc = 0.0, False, False
                 boundary = True
             else:
-                observation, reward, term, trunc, info = env.step(actions[j])
+                try:
+                    observation, reward, term, trunc, info = env.step(actions[j])
+                except EngineCrashedError as error:
+                    # Long ViZDoom runs do lose an engine now and then. The episode ends
+                    # here, truncated: the last observation (in the batch already) is what
+                    # a learner bootstraps from, and the autoreset starts a new engine.
+                    self.autoreset[j] = True
+                    self.rewards[i], self.terminated[i], self.truncated[i] = 0.0, False, True
+                    infos.append((i, {"engine_crashed": str(error)}))
+                    continue
                 boundary = term or trunc
             self.autoreset[j] = term or trunc
             _write(self.obs, i, observation)
