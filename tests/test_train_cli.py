@@ -76,25 +76,31 @@ def test_train_unknown_scene_is_one_error_line(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == []
 
 
+#: A small A2C run in 1bed that logs every update (the signal tests' shape).
+SMALL_RUN = (
+    "train", "--algo", "a2c", "--model", "a2c", "--scene", "1bed", "--envs", "2", "--steps",
+    "5", "--log-every", "1",
+)  # fmt: skip
+
+
+def training_started(args: list[str], run: Path, cwd: Path, updates: int = 3) -> subprocess.Popen:
+    """`vin train` started in the background, returned once ``updates`` rows are logged."""
+    executable = shutil.which("vin") or str(Path(sys.executable).with_name("vin"))
+    process = subprocess.Popen([executable, *args], cwd=cwd, stderr=subprocess.PIPE, text=True)
+    progress, deadline = run / "progress.csv", time.monotonic() + 240
+    while time.monotonic() < deadline and process.poll() is None:
+        if progress.exists() and len(progress.read_text().splitlines()) > updates:
+            break
+        time.sleep(0.2)
+    return process
+
+
 @pytest.mark.engine
 def test_sigterm_saves_a_checkpoint_that_resumes(tmp_path):
     """A scheduler's stop (SIGTERM) saves as Ctrl-C does: exit 143, a checkpoint, --resume."""
     run = tmp_path / "run"
-    executable = shutil.which("vin") or str(Path(sys.executable).with_name("vin"))
-    args = [
-        "train", "--algo", "a2c", "--model", "a2c", "--scene", "1bed", "--envs", "2",
-        "--steps", "5", "--log-every", "1", "--checkpoint-every", "100000", "--out", str(run),
-    ]  # fmt: skip
-    process = subprocess.Popen(
-        [executable, *args, "--frames", "10000000"], cwd=tmp_path, stderr=subprocess.PIPE,
-        text=True,
-    )  # fmt: skip
-    progress = run / "progress.csv"
-    deadline = time.monotonic() + 240
-    while time.monotonic() < deadline and process.poll() is None:
-        if progress.exists() and len(progress.read_text().splitlines()) >= 4:  # 3 updates
-            break
-        time.sleep(0.5)
+    args = [*SMALL_RUN, "--checkpoint-every", "100000", "--out", str(run)]
+    process = training_started([*args, "--frames", "10000000"], run, tmp_path)
     process.send_signal(signal.SIGTERM)
     _, stderr = process.communicate(timeout=120)
     assert process.returncode == 143, stderr
@@ -199,18 +205,7 @@ def test_training_goes_on_when_an_engine_dies(tmp_path):
     from test_env_api import cmdline, wait_gone
 
     run = tmp_path / "run"
-    executable = shutil.which("vin") or str(Path(sys.executable).with_name("vin"))
-    args = [
-        "train", "--algo", "a2c", "--model", "a2c", "--scene", "1bed", "--envs", "2",
-        "--steps", "5", "--log-every", "1", "--frames", "16000", "--out", str(run),
-    ]  # fmt: skip
-    process = subprocess.Popen([executable, *args], cwd=tmp_path, stderr=subprocess.PIPE, text=True)
-    progress = run / "progress.csv"
-    deadline = time.monotonic() + 240
-    while time.monotonic() < deadline and process.poll() is None:
-        if progress.exists() and len(progress.read_text().splitlines()) >= 4:
-            break
-        time.sleep(0.2)
+    process = training_started([*SMALL_RUN, "--frames", "16000", "--out", str(run)], run, tmp_path)
     below = descendants(process.pid)
     engines = sorted(p for p in below if Path(cmdline(p).split(" ")[0]).name == "vizdoom")
     assert len(engines) == 2, engines
