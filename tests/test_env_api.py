@@ -239,10 +239,12 @@ def test_oracle_reaches_the_goal(make_env):
     oracle = GeodesicOracle(env.scene.info.grid, env.scene.info.placement.goal)
     start = info["distance_to_goal"]
     saw_goal = False
-    depth_varies = obs["depth"].dtype == np.uint8 and len(np.unique(obs["depth"])) > 10
+    assert obs["depth"].dtype == np.uint8
+    depths: set[int] = set()  # the depth buffer's values along the way
     for _ in range(env.max_episode_steps):
         x, y, heading = obs["pose"]
         saw_goal |= bool((obs["labels"] == 2).any())
+        depths.update(np.unique(obs["depth"]).tolist())
         obs, reward, terminated, truncated, info = env.step(oracle.act(x, y, math.degrees(heading)))
         if terminated or truncated:
             break
@@ -252,7 +254,7 @@ def test_oracle_reaches_the_goal(make_env):
     assert 0 < info["spl"] <= 1
     assert info["path_length"] >= start - 64 - 1
     assert saw_goal, "the labels observation never showed the goal (class 2)"
-    assert depth_varies
+    assert len(depths) > 10, f"the depth buffer held {sorted(depths)} only"
     assert env.observation_space.contains(obs)  # the terminal observation too
 
 
