@@ -84,6 +84,7 @@ def config(tmp_path, name="run", **overrides) -> A2CConfig:
         algo="a2c",
         aux_depth=0.0,  # the corridor has no auxiliary targets (test_auxiliary.py adds one)
         aux_goal=0.0,
+        device="cpu",  # bit-exact resumes are a CPU promise; test_device.py covers CUDA
         scene="corridor",
         frames=120 * 2 * 5,  # 120 updates of 2 envs x 5 steps, frame skip 1
         num_envs=2,
