@@ -272,8 +272,8 @@ def test_algo_picks_its_defaults_and_an_explicit_value_wins(tmp_path):
     assert "Default: a2c 7e-4, ppo 2.5e-4." in A2CConfig.help("lr")
     saved = load_checkpoint(run(ppo(tmp_path, frames=20, lr=None)).checkpoint)["config"]
     assert saved["lr"] == 2.5e-4 and saved["normalize_advantages"] is True  # resolved
-    assert A2CConfig().aux_weights == {"depth": 1.0, "goal": 1.0}
-    assert A2CConfig(algo="a2c").aux_weights == {}
+    assert A2CConfig().aux_weights == {} == A2CConfig(algo="a2c").aux_weights
+    assert A2CConfig(aux_depth=0.5).aux_weights == {"depth": 0.5}
 
 
 def test_checkpoints_from_before_algo_resume_as_a2c(tmp_path):
