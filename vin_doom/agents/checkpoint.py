@@ -170,16 +170,17 @@ def check_resumable_file(data: Mapping[str, Any]) -> None:
         )
 
 
-def build_model(config: Mapping[str, Any]) -> ActorCritic:
-    """The (untrained) model a config describes: ``model``, ``stack``, ``frame_size``,
-    ``precision`` (fp32 for configs older than it) and a head per auxiliary loss weighted."""
+def build_model(config: Mapping[str, Any], device: torch.device | str = "cpu") -> ActorCritic:
+    """The (untrained) model a config describes, on ``device``: ``model``, ``stack``,
+    ``frame_size``, ``precision`` (fp32 for configs older than it; ``auto`` as ``device``
+    computes) and a head per auxiliary loss weighted."""
     size = int(config["frame_size"])
     name, stack = str(config["model"]), int(config["stack"])
     model = make_model(name, in_channels=stack, frame_size=(size, size))
-    model.precision = resolve_precision(str(config.get("precision", "fp32")))
+    model.precision = resolve_precision(str(config.get("precision", "fp32")), device)
     targets = [t for t, name in AUX_WEIGHTS.items() if float(config.get(name, 0.0)) > 0]
     model.add_aux_heads({target: AUX_SIZE for target in targets})
-    return model
+    return model.to(device)
 
 
 def load_model_state(model: nn.Module, state: Mapping[str, torch.Tensor], source: str) -> None:

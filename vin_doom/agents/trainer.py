@@ -273,7 +273,7 @@ class TrainingRun:
         path = config.run_dir / CHECKPOINT_NAME
         device = resolve_device(config.device)  # first: no GPU for cuda is a ValueError
         torch.manual_seed(config.seed)
-        model = build_model(config.as_dict())
+        model = build_model(config.as_dict(), device)
         data = load_checkpoint(path) if resume else None
         if data is not None:
             check_resumable_file(data)
@@ -289,8 +289,6 @@ class TrainingRun:
         if config.freeze_tutor:
             assert isinstance(model, TutorStudentNet)
             model.freeze_tutor()
-        model.to(device)
-        model.precision = resolve_precision(config.precision, device)
         params = [p for p in model.parameters() if p.requires_grad]
         # fused: one kernel per step instead of a loop of elementwise ops per tensor, which
         # would be a large share of a CPU update.
