@@ -14,6 +14,8 @@ from vin_doom.plans.plan import DEFAULT_UNITS_PER_M
 if TYPE_CHECKING:
     from vin_doom.build.scenes import BuildOptions
 
+from vin_doom.signals import terminate_as_interrupt
+
 from .common import (
     PxPerM,
     UnitsPerM,
@@ -22,7 +24,6 @@ from .common import (
     one_line_errors,
     progress_bar,
     say,
-    terminate_as_interrupt,
 )
 
 

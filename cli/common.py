@@ -21,6 +21,8 @@ from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+from vin_doom.signals import Terminated, stop_word
+
 #: stderr: what a command says about its work; stdout holds its results. Every message is
 #: one physical line whatever the terminal's width (``grep '^error:'`` sees it whole): rich
 #: wraps at 80 columns when stderr is not a terminal.
@@ -79,26 +81,6 @@ def os_error_text(error: OSError, outputs: Mapping[str, Path | None] | None = No
     return f"{path}: {reason}"
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, inside `terminate_as_interrupt`: a KeyboardInterrupt, so that what saves and
-    cleans up on Ctrl-C does so on a scheduler's stop too (Slurm, Kubernetes, systemd)."""
-
-
-@contextlib.contextmanager
-def terminate_as_interrupt() -> Iterator[None]:
-    """Inside, SIGTERM raises `Terminated` in the main thread (exit code 143 through
-    `one_line_errors`)."""
-
-    def interrupt(number: int, frame: object) -> None:
-        raise Terminated
-
-    previous = signal.signal(signal.SIGTERM, interrupt)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
 @contextlib.contextmanager
 def one_line_errors(
     *errors: type[BaseException],
@@ -125,7 +107,7 @@ def one_line_errors(
     except (ValueError, *errors) as error:
         fail(f"{prefix}{error}")
     except KeyboardInterrupt as stop:
-        what = "terminated" if isinstance(stop, Terminated) else "interrupted"
+        what = stop_word(stop)
         detail = interrupted() if interrupted is not None else None
         if detail:
             say(f"{what}: {detail}")

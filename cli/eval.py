@@ -18,8 +18,15 @@ from vin_doom.agents.config import A2CConfig
 from vin_doom.agents.evaluate import DEFAULT_EVAL_ENVS
 from vin_doom.experiments.config import EVAL_EPISODES, EXECUTORS, ExperimentConfig
 from vin_doom.plans.sets import DEFAULT_SCENE, SETS
+from vin_doom.signals import terminate_as_interrupt
 
-from .common import check_output, fail, one_line_errors, say, start_env_server
+from .common import (
+    check_output,
+    fail,
+    one_line_errors,
+    say,
+    start_env_server,
+)
 from .settings import Settings, help_of, opt, with_settings
 from .train import OPTIONS
 
@@ -244,7 +251,13 @@ def run_experiment(
     # LockedError: another process trains one of the runs (a tutor two experiments share);
     # ExecutorError: Ray is not installed or not reachable.
     outputs = {"--out": out, "--runs": config.runs_dir}
-    with one_line_errors(CheckpointError, LockedError, ExecutorError, outputs=outputs):
+    errors = (CheckpointError, LockedError, ExecutorError)
+    # Ctrl-C or SIGTERM: each run in flight checkpoints (and says so); the same command
+    # resumes them and reuses the finished ones.
+    with (
+        one_line_errors(*errors, outputs=outputs, interrupted=_resumable),
+        terminate_as_interrupt(),
+    ):
         if scratch:
             folder = experiments.scratch(experiments.parse_sets(scratch), config, out, say=say)
         else:
@@ -256,6 +269,10 @@ def run_experiment(
             folder = experiments.transfer(pairs, config, out, say=say)
     typer.echo((folder / "summary.md").read_text())
     say(f"wrote {folder}/summary.md, summary.json, curves.png, success.png")
+
+
+def _resumable() -> str:
+    return "run the same command again to resume the runs and reuse the finished ones"
 
 
 def _evaluate(

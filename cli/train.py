@@ -16,6 +16,7 @@ import typer
 
 from vin_doom.agents.config import ALGOS, DEVICES, MODELS, PRECISIONS, A2CConfig
 from vin_doom.doom.rewards import REWARD_PRESETS
+from vin_doom.signals import terminate_as_interrupt
 
 from .common import (
     check_output,
@@ -23,7 +24,6 @@ from .common import (
     one_line_errors,
     say,
     start_env_server,
-    terminate_as_interrupt,
 )
 from .settings import Settings, opt, with_settings
 

@@ -24,7 +24,7 @@ LAYERS = (
     ("doom",),
     ("world",),
     ("plans",),
-    ("data", "files"),
+    ("data", "files", "signals"),
 )
 #: Entry points above every stage: the package's registration and ``python -m vin_doom``.
 ENTRY_POINTS = {"vin_doom", "vin_doom.__main__"}
@@ -191,14 +191,15 @@ def test_pyproject_lists_every_package():
 
 def test_the_readme_layout_names_every_stage_folder():
     layout = (REPO / "README.md").read_text().split("## Layout", 1)[1].split("\n## ", 1)[0]
+    modules = ("cli", "files", "signals")  # the stages that are a module, not a folder
     folders = ["cli/"] + [
-        f"vin_doom/{stage}/" for layer in LAYERS for stage in layer if stage not in ("cli", "files")
+        f"vin_doom/{stage}/" for layer in LAYERS for stage in layer if stage not in modules
     ]
     assert [f for f in folders if f"`{f}" not in layout] == []
     stages = {
         p.name for p in (REPO / "vin_doom").iterdir() if p.is_dir() and p.name != "__pycache__"
     }
-    assert stages == {stage for layer in LAYERS for stage in layer} - {"cli", "files"}
+    assert stages == {stage for layer in LAYERS for stage in layer} - set(modules)
 
 
 def test_the_top_level_is_the_project_cards():

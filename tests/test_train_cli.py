@@ -214,3 +214,42 @@ def test_training_goes_on_when_an_engine_dies(tmp_path):
     _, stderr = process.communicate(timeout=300)
     assert process.returncode == 0, stderr
     assert "it goes on with a new engine" in stderr and "400 updates" in stderr
+
+
+@pytest.mark.engine
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_sigterm_stops_an_experiment_whose_rerun_resumes_it(tmp_path, jobs):
+    """`vin eval --scratch` on SIGTERM: each run in flight checkpoints (in this process,
+    or in the pool's workers), exit 143 with one line, no process of its left; the same
+    command again resumes the runs to their budget."""
+    from test_env_api import wait_gone
+
+    runs = tmp_path / "runs"
+    args = [
+        "eval", "--scratch", "1bed", "--models", "a2c", "--seeds", "2", "--jobs", str(jobs),
+        "--algo", "a2c", "--envs", "2", "--steps", "5", "--frames", "12000", "--episodes", "1",
+        "--runs", str(runs),
+    ]  # fmt: skip
+    executable = shutil.which("vin") or str(Path(sys.executable).with_name("vin"))
+    process = subprocess.Popen([executable, *args], cwd=tmp_path, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and process.poll() is None:
+        logged = [p for p in runs.rglob("progress.csv") if len(p.read_text().splitlines()) > 2]
+        if len(logged) >= jobs:
+            break
+        time.sleep(0.2)
+    below = descendants(process.pid)
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=120)
+    assert process.returncode == 143, stderr
+    assert "terminated: run the same command again" in stderr and "Traceback" not in stderr
+    assert not wait_gone(below)
+    saved = {
+        path.parent.name: torch.load(path, weights_only=True)["update"]
+        for path in runs.rglob("checkpoint.pt")
+    }
+    assert len(saved) == jobs and all(0 < update < 300 for update in saved.values()), saved
+    result = vin(*args, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    done = [torch.load(p, weights_only=True)["update"] for p in runs.rglob("checkpoint.pt")]
+    assert done == [300, 300]

@@ -166,14 +166,13 @@ def copy_weights(source: nn.Module, target: nn.Module) -> None:
 
 @contextlib.contextmanager
 def signals_deferred() -> Iterator[None]:
-    """Hold a Ctrl-C (and a SIGTERM that Python handles, as `vin train`'s does) until the
+    """Hold a Ctrl-C and a SIGTERM that Python handles (as `vin train`'s does) until the
     block is done (main thread only), then hand it to the handler it was meant for."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    held = [signal.SIGINT]
-    if callable(signal.getsignal(signal.SIGTERM)):
-        held.append(signal.SIGTERM)
+    # An ignored Ctrl-C (an experiment's pool worker) stays ignored.
+    held = [n for n in (signal.SIGINT, signal.SIGTERM) if callable(signal.getsignal(n))]
     received: list[int] = []
     previous = {
         number: signal.signal(number, lambda number, frame: received.append(number))
@@ -184,9 +183,5 @@ def signals_deferred() -> Iterator[None]:
     finally:
         for number, handler in previous.items():
             signal.signal(number, handler)
-    if received:
-        handler = previous[received[0]]
-        if callable(handler):
-            handler(received[0], None)  # raises, or (a distributed run's) notes a stop request
-            return
-        raise KeyboardInterrupt
+    if received:  # the handler raises, or (a distributed run's) notes a stop request
+        previous[received[0]](received[0], None)

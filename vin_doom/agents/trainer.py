@@ -92,6 +92,7 @@ from vin_doom.agents.progress import (
 from vin_doom.agents.reward_norm import RewardNormalizer
 from vin_doom.agents.rollout import Rollout
 from vin_doom.envs.vector import WorkerError
+from vin_doom.signals import stop_word
 
 log = logging.getLogger(__name__)
 
@@ -485,7 +486,7 @@ class TrainingRun:
         except Exception:
             pass
         path = self.save()
-        how = "interrupted" if isinstance(why, KeyboardInterrupt) else "stopped"
+        how = stop_word(why) if isinstance(why, KeyboardInterrupt) else "stopped"
         if self.world.is_main:
             log.info("%s at update %d: saved %s; continue with --resume", how, self.update, path)
 

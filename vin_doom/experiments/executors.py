@@ -27,9 +27,10 @@ shared filesystem supports ``flock`` between machines (Linux's NFS client does; 
 BeeGFS only where mounted with it on): two experiments that share a tutor then never train
 it at once.
 
-On an error, or Ctrl-C, the tasks not finished are cancelled (their processes killed; a
-run's folder is resumable) and a Ray instance this executor started is stopped; so on
-SIGTERM, which Ray's own handler in this process turns into exit code 15.
+On an error, Ctrl-C or SIGTERM, the calls not started are cancelled. The local pool's runs
+in flight get SIGTERM, checkpoint and end; the same command resumes them. Ray's tasks are
+killed (a run's folder is resumable from its last checkpoint) and a Ray instance this
+executor started is stopped.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from __future__ import annotations
 import concurrent.futures
 import multiprocessing
 import os
+import signal
 import socket
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager, suppress
@@ -44,6 +46,7 @@ from typing import Any, Protocol, TypeVar
 
 from vin_doom.doom.folders import WADS_VARIABLE
 from vin_doom.experiments.config import EXECUTORS
+from vin_doom.signals import raise_terminated
 
 T = TypeVar("T")
 
@@ -77,12 +80,32 @@ class LocalPool:
         return self._pool.submit(fn, *args)
 
 
+def _pool_worker_setup() -> None:
+    """A pool worker's signals: SIGINT ignored (the submitter decides, so a terminal's
+    Ctrl-C reaches a run once, not twice), SIGTERM `Terminated`, which a run meets as
+    Ctrl-C: it checkpoints and ends."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, raise_terminated)
+
+
 @contextmanager
 def local_pool(jobs: int) -> Iterator[LocalPool]:
-    """A `LocalPool` of ``jobs`` workers, shut down (its runs waited for) on leaving."""
+    """A `LocalPool` of ``jobs`` workers, shut down (its runs waited for) on leaving. If
+    the block raises (a run failed, Ctrl-C, SIGTERM), the calls not started are cancelled
+    and the workers get SIGTERM: the runs in flight checkpoint and end, resumable."""
     context = multiprocessing.get_context("forkserver")
-    with concurrent.futures.ProcessPoolExecutor(jobs, mp_context=context) as pool:
+    pool = concurrent.futures.ProcessPoolExecutor(
+        jobs, mp_context=context, initializer=_pool_worker_setup
+    )
+    try:
         yield LocalPool(pool)
+    except BaseException:
+        for worker in multiprocessing.active_children():  # the pool's workers, this process's
+            with suppress(ProcessLookupError):
+                os.kill(worker.pid, signal.SIGTERM)
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
 
 
 def import_ray() -> Any:
