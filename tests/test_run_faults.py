@@ -469,11 +469,11 @@ def test_ctrl_c_while_train_starts_is_one_line_and_no_traceback(tmp_path, stage,
     assert process.returncode == (130 if signum == signal.SIGINT else 143), stderr
     assert "Traceback" not in stderr and "Error" not in stderr, stderr
     lines = [line for line in stderr.splitlines() if line.strip()]
+    what = "interrupted" if signum == signal.SIGINT else "terminated"
     if (run / "checkpoint.pt").exists():  # the trainer had started: it saved and says so
         # under load the first update may finish before the signal lands
-        assert any(re.match(r"interrupted at update \d+: saved ", line) for line in lines), stderr
+        assert any(re.match(rf"{what} at update \d+: saved ", line) for line in lines), stderr
     else:
-        what = "interrupted" if signum == signal.SIGINT else "terminated"
         assert lines == [f"{what}: before the first update; nothing written to {run}"]
         assert not run.exists()
     left = [p for p in below if not gone(p, within=30)]
