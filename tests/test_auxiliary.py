@@ -4,6 +4,7 @@ head that learns on test_a2c.py's toy corridor (no ViZDoom)."""
 from __future__ import annotations
 
 import csv
+import math
 
 import gymnasium as gym
 import numpy as np
@@ -25,8 +26,16 @@ from vin_doom.agents.auxiliary import TARGET_SCALES, auxiliary_loss
 from vin_doom.agents.checkpoint import build_model, load_checkpoint, model_from_checkpoint
 from vin_doom.agents.config import AUX_WEIGHTS, A2CConfig
 from vin_doom.agents.trainer import train
-from vin_doom.envs.env import LABEL_GOAL, LABEL_WALL
-from vin_doom.envs.wrappers import AUX_SIZE, AUX_SOURCES, AUX_TARGETS, wrap_for_training
+from vin_doom.envs.env import LABEL_GOAL, LABEL_WALL, pointgoal
+from vin_doom.envs.wrappers import (
+    AUX_SHAPES,
+    AUX_SIZE,
+    AUX_SOURCES,
+    AUX_TARGETS,
+    POINTGOAL_RANGE,
+    encode_pointgoal,
+    wrap_for_training,
+)
 
 # -- the target maps ----------------------------------------------------------------------
 
@@ -41,6 +50,7 @@ class Buffers(gym.Env):
                 "rgb": spaces.Box(0, 255, (120, 160, 3), np.uint8),
                 "depth": spaces.Box(0, 255, (120, 160), np.uint8),
                 "labels": spaces.Box(0, 3, (120, 160), np.uint8),
+                "pointgoal": spaces.Box(-4.0, 2000.0, (2,), np.float32),
             }
         )
         self.action_space = spaces.Discrete(3)
@@ -53,6 +63,7 @@ class Buffers(gym.Env):
             "rgb": rng.integers(0, 256, (120, 160, 3), dtype=np.uint8),
             "depth": rng.integers(0, 256, (120, 160), dtype=np.uint8),
             "labels": labels,
+            "pointgoal": np.array([256.0, math.pi / 3], np.float32),  # 4 m, 60 degrees left
         }
 
     def reset(self, *, seed=None, options=None):
@@ -79,6 +90,23 @@ def test_targets_leave_the_frames_as_they_are_and_map_depth_and_goal():
     assert (goal[: height // 2, : width // 2] == 255).all() and goal.sum() == 255 * goal.size // 4
     # The latest frame's depth, averaged over blocks: about the uniform mean of 0..255.
     assert 120 < observation["depth"].mean() < 135
+
+
+def test_the_pointgoal_target_is_distance_cosine_and_sine():
+    env = wrap_for_training(Buffers(), stack=2, targets=("pointgoal", "goal"))
+    observation, _ = env.reset(seed=0)
+    assert observation["pointgoal"].shape == AUX_SHAPES["pointgoal"] == (1, 3)
+    assert observation["pointgoal"].tolist() == [[64, 191, 238]]  # a quarter of the range
+    far_behind = encode_pointgoal(np.array([5 * POINTGOAL_RANGE, -math.pi], np.float32))
+    assert far_behind.tolist() == [[255, 0, 128]]
+    # east of a player facing north: a quarter turn clockwise, on either side of +-pi
+    assert pointgoal(np.array([0, 0, math.pi / 2]), (3.0, 0.0)).tolist() == pytest.approx(
+        [3.0, -math.pi / 2]
+    )
+    # behind and a little to the left of a player facing just north of east: under +pi
+    assert pointgoal(np.array([0, 0, 0.1]), (-1.0, -0.01))[1] == pytest.approx(
+        math.pi - 0.09, abs=1e-4
+    )
 
 
 def test_unknown_or_unobserved_targets_are_refused():

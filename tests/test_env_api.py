@@ -153,6 +153,17 @@ def test_observation_subsets(make_env):
     obs, *_ = env.step(0)
     assert set(obs) == {"pose"}
 
+    env = make_env(observations=("pose", "pointgoal"))
+    obs, _ = env.reset(seed=0)
+    goal = env.episode.goal
+    for action in (1, 1, 0):  # the bearing follows the heading and the position
+        (x, y, heading), (distance, bearing) = obs["pose"], obs["pointgoal"]
+        assert distance == pytest.approx(math.dist((x, y), goal), rel=1e-5)
+        turned = (heading + bearing - math.atan2(goal[1] - y, goal[0] - x)) % (2 * math.pi)
+        assert min(turned, 2 * math.pi - turned) < 1e-4
+        assert env.observation_space.contains(obs)
+        obs, *_ = env.step(action)
+
     env = make_env(observations=("automap", "depth"), resolution=(320, 240))
     obs, _ = env.reset(seed=0)
     assert set(obs) == {"automap", "depth"}

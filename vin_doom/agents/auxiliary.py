@@ -3,7 +3,7 @@ goal is) from the frames, as Mirowski et al. 2017 ("Learning to Navigate in Comp
 Environments") predict depth. The loss shapes the shared features; the policy still acts on
 pixels alone, and the heads play no part in acting or evaluation.
 
-Targets are uint8 maps (`vin_doom.envs.wrappers.AUX_TARGETS`, `AUX_SIZE`); a head regresses
+Targets are uint8 arrays (`vin_doom.envs.wrappers.AUX_TARGETS`, `AUX_SHAPES`); a head regresses
 the map divided by its `TARGET_SCALES` and clipped to [0, 1], with a squared error.
 """
 
@@ -14,8 +14,8 @@ import torch
 #: What a target's uint8 value is divided by, so that the regressed map spans about [0, 1].
 #: ViZDoom's depth buffer is coarse: in the shipped apartments 99% of its values are under
 #: 30 (median 1-2: floor and ceiling are near), so depth is in units of 32. The goal map is
-#: a share of pixels times 255.
-TARGET_SCALES = {"depth": 32.0, "goal": 255.0}
+#: a share of pixels times 255; the pointgoal's three numbers span 0-255.
+TARGET_SCALES = {"depth": 32.0, "goal": 255.0, "pointgoal": 255.0}
 
 
 def auxiliary_loss(

@@ -39,7 +39,7 @@ from vin_doom.agents.models import (
     state_dict_mismatch,
 )
 from vin_doom.agents.progress import naming
-from vin_doom.envs.wrappers import AUX_SIZE
+from vin_doom.envs.wrappers import AUX_SHAPES
 from vin_doom.files import write_atomic
 
 FORMAT = "vin-doom/a2c-checkpoint"
@@ -226,7 +226,7 @@ def build_model(config: Mapping[str, Any], device: torch.device | str = "cpu") -
     model = make_model(name, in_channels=stack, frame_size=(size, size))
     model.precision = resolve_precision(str(config.get("precision", "fp32")), device)
     targets = [t for t, name in AUX_WEIGHTS.items() if float(config.get(name, 0.0)) > 0]
-    model.add_aux_heads({target: AUX_SIZE for target in targets})
+    model.add_aux_heads({target: AUX_SHAPES[target] for target in targets})
     return model.to(device)
 
 

@@ -45,6 +45,7 @@ ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
         "reward_scale": 1.0,
         "aux_depth": 0.0,
         "aux_goal": 0.0,
+        "aux_pointgoal": 0.0,
     },
     "ppo": {
         "num_envs": 8,
@@ -57,10 +58,11 @@ ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
         "reward_scale": 1.0,
         "aux_depth": 1.0,
         "aux_goal": 1.0,
+        "aux_pointgoal": 0.0,
     },
 }
 #: Auxiliary target (`vin_doom.envs.wrappers.AUX_TARGETS`) -> the field holding its weight.
-AUX_WEIGHTS = {"depth": "aux_depth", "goal": "aux_goal"}
+AUX_WEIGHTS = {"depth": "aux_depth", "goal": "aux_goal", "pointgoal": "aux_pointgoal"}
 #: The settings only PPO reads.
 PPO_FIELDS = (
     "gae_lambda",
@@ -173,6 +175,12 @@ class A2CConfig:
         "aux_goal",
         "Weight of the auxiliary goal loss: a head predicts where the goal's pixels are (the "
         "labels buffer). 0: no head.",
+    )
+    aux_pointgoal: float | None = _per_algo(
+        "aux_pointgoal",
+        "Weight of the auxiliary pointgoal loss: a head predicts where the goal is from the "
+        "player (distance and bearing, which the frames show only through where they are "
+        "taken). 0: no head.",
     )
     frame_skip: int = _help(4, "Game frames (tics) per agent step.")
     shaping: float = _help(

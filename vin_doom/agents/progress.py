@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from vin_doom.agents.config import A2CConfig
+from vin_doom.agents.config import AUX_WEIGHTS, A2CConfig
 from vin_doom.files import locked, write_atomic
 
 PROGRESS_NAME = "progress.csv"
@@ -41,7 +41,7 @@ RECENT_EPISODES = 100
 #: The columns only a PPO update fills (`vin_doom.agents.ppo.learn`): the last ones.
 PPO_COLUMNS = ("approx_kl", "clipfrac")
 #: The auxiliary losses (`vin_doom.agents.auxiliary`), unweighted; empty in a run without.
-AUX_COLUMNS = ("depth_loss", "goal_loss")
+AUX_COLUMNS = tuple(f"{target}_loss" for target in AUX_WEIGHTS)
 CSV_FIELDS = (
     "update",
     "agent_steps",
@@ -80,8 +80,7 @@ TB_TAGS = {
     "grad_norm": "losses/grad_norm",
     "approx_kl": "losses/approx_kl",
     "clipfrac": "losses/clipfrac",
-    "depth_loss": "losses/depth_loss",
-    "goal_loss": "losses/goal_loss",
+    **{column: f"losses/{column}" for column in AUX_COLUMNS},
     "restarts": "charts/restarts",
     "allreduce_s": "perf/allreduce_seconds",
     "start_share": "charts/start_share",

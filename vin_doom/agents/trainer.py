@@ -117,6 +117,7 @@ VALUES_BEFORE_THE_FIELD = {
     "curriculum_target": A2CConfig.default("curriculum_target"),
     "aux_depth": 0.0,
     "aux_goal": 0.0,
+    "aux_pointgoal": 0.0,
     "obstacles": 0,
     "rewards": "paper",
     # Every run was A2C then, which reads none of PPO's settings: as good as their defaults.

@@ -36,7 +36,7 @@ if TYPE_CHECKING:
 
     from vin_doom.envs.render import EpisodeRenderer
 
-OBSERVATIONS = ("rgb", "depth", "labels", "pose", "automap")
+OBSERVATIONS = ("rgb", "depth", "labels", "pose", "automap", "pointgoal")
 DEFAULT_OBSERVATIONS = ("rgb", "depth", "labels", "pose")
 #: Semantic classes of the ``labels`` observation.
 LABEL_WALL, LABEL_FLOOR, LABEL_GOAL, LABEL_OTHER, LABEL_OBSTACLE = 0, 1, 2, 3, 4
@@ -84,7 +84,9 @@ class VinEnv(gym.Env):
     task: ``"paper"`` (default) or ``"authors"``, see `TASKS`.
     frame_skip: tics per step (the action is repeated).
     resolution: (width, height) of the buffers; 160x120 (fast) to 640x480 (paper).
-    observations: subset of ``rgb``, ``depth``, ``labels``, ``pose``, ``automap``.
+    observations: subset of ``rgb``, ``depth``, ``labels``, ``pose``, ``automap``,
+        ``pointgoal`` (the goal from the player: straight-line distance in map units and
+        bearing in radians, counter-clockwise from the heading; Habitat's GPS+compass).
     min_start_distance: geodesic map units between a random start and the goal.
     start_share: starts are drawn from this share (0, 1] of the start cells, those nearest
         the goal by geodesic distance; 1 (default): every start cell. A start-distance
@@ -472,6 +474,8 @@ class VinEnv(gym.Env):
             obs["pose"] = self._pose.copy()
         if "automap" in self.observation_keys:
             obs["automap"] = np.ascontiguousarray(state.automap_buffer)
+        if "pointgoal" in self.observation_keys:
+            obs["pointgoal"] = pointgoal(self._pose, self._goal)
         self._last_obs = obs
         return obs
 
@@ -498,6 +502,8 @@ class VinEnv(gym.Env):
         }
         if "pose" in obs:
             obs["pose"] = self._pose.copy()
+        if "pointgoal" in obs:
+            obs["pointgoal"] = pointgoal(self._pose, self._goal)
         return obs
 
     def _info(self, terminal: bool) -> dict[str, Any]:
@@ -532,7 +538,20 @@ def observation_spaces(grid: NavGrid, resolution: tuple[int, int]) -> dict[str, 
             dtype=np.float32,
         ),
         "automap": spaces.Box(0, 255, (height, width, 3), np.uint8),
+        "pointgoal": spaces.Box(
+            np.array([0.0, -math.pi], np.float32),
+            np.array([extent * math.sqrt(2), math.pi], np.float32),
+            dtype=np.float32,
+        ),
     }
+
+
+def pointgoal(pose: np.ndarray, goal: tuple[float, float]) -> np.ndarray:
+    """The goal seen from ``pose`` (x, y, heading): float32 ``[distance, bearing]``, the
+    bearing in [-pi, pi) counter-clockwise from the heading."""
+    dx, dy = goal[0] - float(pose[0]), goal[1] - float(pose[1])
+    bearing = (math.atan2(dy, dx) - float(pose[2]) + math.pi) % (2 * math.pi) - math.pi
+    return np.array([math.hypot(dx, dy), bearing], np.float32)
 
 
 def _summon(game: vzd.DoomGame, thing: str, spot: tuple[float, float]) -> tuple[float, float]:

@@ -22,6 +22,7 @@ Each wrapper sets its ``observation_space`` in ``__init__``.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -42,13 +43,19 @@ _LUMA = (0.2125, 0.7154, 0.0721, 0.0)
 
 #: Auxiliary targets a training env can return beside the frames (`wrap_for_training`): what
 #: the model learns to predict from the frames, not what it sees. ``depth``: the depth
-#: buffer; ``goal``: the share of goal pixels (the labels buffer). Each is a coarse map.
-AUX_TARGETS = ("depth", "goal")
-#: (height, width) of each target map: coarse, as Mirowski et al.'s depth head (a few
+#: buffer; ``goal``: the share of goal pixels (the labels buffer), each a coarse map;
+#: ``pointgoal``: where the goal is from the player (distance, cosine and sine of the
+#: bearing), which only knowing where in the apartment the view is taken can predict.
+AUX_TARGETS = ("depth", "goal", "pointgoal")
+#: (height, width) of each image target: coarse, as Mirowski et al.'s depth head (a few
 #: pixels per direction); a prediction, not a picture.
 AUX_SIZE = (16, 16)
+#: The uint8 array each target is, as the model's head predicts it.
+AUX_SHAPES = {"depth": AUX_SIZE, "goal": AUX_SIZE, "pointgoal": (1, 3)}
 #: The `VinEnv` observation each target is computed from.
-AUX_SOURCES = {"depth": "depth", "goal": "labels"}
+AUX_SOURCES = {"depth": "depth", "goal": "labels", "pointgoal": "pointgoal"}
+#: Map units at which the ``pointgoal`` target's distance saturates (16 m).
+POINTGOAL_RANGE = 1024.0
 
 
 def grayscale(rgb: np.ndarray) -> np.ndarray:
@@ -127,9 +134,9 @@ class ResizeFrame(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
 
 
 class FramesAndTargets(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
-    """`VinEnv`'s Dict -> ``{"frames": (H, W) grey, <target>: AUX_SIZE map, ...}``: the
+    """`VinEnv`'s Dict -> ``{"frames": (H, W) grey, <target>: uint8 array, ...}``: the
     frame as `GrayscaleFrame` and `ResizeFrame` make it, and each of ``targets``
-    (`AUX_TARGETS`) as a uint8 map (depth; goal share x 255)."""
+    (`AUX_TARGETS`, shaped as `AUX_SHAPES`): depth; goal share x 255; `encode_pointgoal`."""
 
     def __init__(
         self, env: gym.Env, size: tuple[int, int], targets: tuple[str, ...], key: str = "rgb"
@@ -144,7 +151,7 @@ class FramesAndTargets(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         if not isinstance(space, spaces.Dict) or not set(needed) <= set(space.spaces):
             raise ValueError(f"FramesAndTargets needs a Dict observing {needed}, got {space}")
         self.size, self.targets, self.key = tuple(size), tuple(targets), key
-        maps = {t: spaces.Box(0, 255, AUX_SIZE, np.uint8) for t in targets}
+        maps = {t: spaces.Box(0, 255, AUX_SHAPES[t], np.uint8) for t in targets}
         self.observation_space = spaces.Dict(
             {"frames": spaces.Box(0, 255, self.size, np.uint8), **maps}
         )
@@ -153,10 +160,26 @@ class FramesAndTargets(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         out = {"frames": resize(grayscale(observation[self.key]), self.size)}
         for target in self.targets:
             source = observation[AUX_SOURCES[target]]
+            if target == "pointgoal":
+                out[target] = encode_pointgoal(source)
+                continue
             if target == "goal":
                 source = np.where(source == LABEL_GOAL, 255, 0).astype(np.uint8)
             out[target] = resize(source, AUX_SIZE)
         return out
+
+
+def encode_pointgoal(pointgoal: np.ndarray) -> np.ndarray:
+    """`VinEnv`'s ``[distance, bearing]`` -> uint8 ``[[distance, cos, sin]]`` spanning 0-255:
+    the distance up to `POINTGOAL_RANGE`, the cosine and sine from [-1, 1]. The bearing as
+    a cosine and sine has no jump at +-pi to regress across."""
+    distance, bearing = float(pointgoal[0]), float(pointgoal[1])
+    unit = (
+        min(distance / POINTGOAL_RANGE, 1.0),
+        (math.cos(bearing) + 1) / 2,
+        (math.sin(bearing) + 1) / 2,
+    )
+    return np.round(np.array([unit]) * 255).astype(np.uint8)
 
 
 class LatestTargets(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
