@@ -314,6 +314,33 @@ def test_a_step_interrupted_here_leaves_the_pipes_in_step():
         signal.signal(signal.SIGALRM, previous)
 
 
+def test_a_reply_cut_mid_message_is_not_waited_for_at_close(monkeypatch):
+    """A Ctrl-C or SIGTERM inside the read of a reply leaves that pipe out of step (part of
+    the message read): close kills the worker instead of reading on, which would wait for
+    bytes that never come, up to the command timeout or for ever."""
+    import threading
+    from multiprocessing.connection import Connection
+
+    envs = VinVectorEnv(counters(2), context=FORK, timeout=3600)
+    envs.reset(seed=0)
+    pids = {p.pid for p in envs.processes}
+    read = Connection.recv_bytes
+
+    def cut(self, *args):
+        os.read(self.fileno(), 2)  # half the length header, then the signal
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Connection, "recv_bytes", cut)
+    with pytest.raises(KeyboardInterrupt):
+        envs.step(np.array([0, 0]))
+    monkeypatch.setattr(Connection, "recv_bytes", read)
+    closing = threading.Thread(target=envs.close, daemon=True)
+    closing.start()
+    closing.join(timeout=60)
+    assert not closing.is_alive(), "close waited for a reply the cut pipe cannot deliver"
+    assert envs.closed and not wait_gone(pids)
+
+
 def test_workers_are_pinned_one_per_core_when_they_cover_all_cores():
     cores = sorted(os.sched_getaffinity(0))
     with VinVectorEnv(counters(len(cores)), context=FORK) as envs:

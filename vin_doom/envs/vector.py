@@ -81,6 +81,9 @@ def preload_worker_modules() -> None:
 #: Seconds a worker may take to answer one command (an engine start under load takes a
 #: few); past it the worker counts as hung and the vector env is closed.
 DEFAULT_TIMEOUT = 120.0
+#: Seconds `VinVectorEnv.close` waits for a step in flight (a Ctrl-C cut it short, and its
+#: reply may be lost with the cut) before it kills the worker.
+CLOSE_STEP_TIMEOUT = 10.0
 
 # Parent -> worker commands, the first byte of each message.
 _STEP, _STEP_PICKLED, _RESET, _CALL, _CLOSE = b"s", b"S", b"r", b"c", b"x"
@@ -238,6 +241,9 @@ class VinVectorEnv(VectorEnv):
             for block in np.array_split(np.arange(self.num_envs), workers)
         ]
         self._pending = [False] * workers  # a command sent whose reply is not read yet
+        # Workers whose pipe a Ctrl-C or SIGTERM cut mid-message: no command or reply can be
+        # told apart there any more, so closing kills them without asking.
+        self._out_of_step: set[int] = set()
         cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_setaffinity") else []
         if pin is None:
             pin = len(cores) > 1 and workers >= len(cores)
@@ -275,6 +281,7 @@ class VinVectorEnv(VectorEnv):
         process.start()
         child_conn.close()  # so that a dead worker reads as EOF here
         self._pending[k] = True
+        self._out_of_step.discard(k)  # a new pipe
         return process, parent_conn
 
     def _restart_worker(self, k: int, why: str) -> None:
@@ -389,9 +396,11 @@ class VinVectorEnv(VectorEnv):
         if not terminate:
             asked = []
             for k, conn in enumerate(self._conns):
+                if k in self._out_of_step:
+                    continue
                 with contextlib.suppress(Exception):  # dead or hung: killed below
                     if self._pending[k]:  # e.g. Ctrl-C mid-step: let that step finish
-                        self._receive(k, timeout=timeout, closing=True)
+                        self._receive(k, timeout=min(timeout, CLOSE_STEP_TIMEOUT), closing=True)
                     conn.send_bytes(_CLOSE)
                     asked.append(k)
             for k in asked:
@@ -488,6 +497,9 @@ class VinVectorEnv(VectorEnv):
             self._conns[k].send_bytes(message)
         except (BrokenPipeError, ConnectionResetError, OSError):
             self._fail(k, "died")  # its end of the pipe is closed
+        except BaseException:
+            self._out_of_step.add(k)
+            raise
         self._pending[k] = True
 
     def _gather(
@@ -553,6 +565,9 @@ class VinVectorEnv(VectorEnv):
             if closing:
                 raise
             self._fail(k, "died")
+        except BaseException:
+            self._out_of_step.add(k)
+            raise
         self._pending[k] = False
         return reply
 
