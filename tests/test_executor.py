@@ -14,10 +14,12 @@ import csv
 import dataclasses
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -162,6 +164,75 @@ def test_cli_ray_executor_without_ray_is_one_line_naming_the_extra(tmp_path):
     assert error_lines(result) == [result.stderr.strip()]
     assert "pip install 'vin-doom[ray]'" in result.stderr
     assert not list(tmp_path.rglob("checkpoint.pt"))
+
+
+# -- the local pool stopped -------------------------------------------------------------
+
+#: Calls for a pool's workers (a module of their own, so that the fork server's workers can
+#: import them): ``hold`` runs until stopped and notes the stop.
+POOL_CALLS = """
+import time
+from pathlib import Path
+
+def quick(folder):
+    time.sleep(1)  # long enough that the next call starts a second worker
+
+def hold(folder, name):
+    Path(folder, name + ".started").touch()
+    try:
+        time.sleep(120)
+    except KeyboardInterrupt as stop:
+        Path(folder, name + ".stopped").write_text(type(stop).__name__)
+        raise
+"""
+#: An experiment's shape: SIGTERM as `Terminated`, the pool's stop, exit 143.
+POOL_MAIN = """
+import sys, time
+from pathlib import Path
+import calls
+from vin_doom.experiments.executors import open_executor
+from vin_doom.signals import terminate_as_interrupt
+
+folder, case = Path(sys.argv[1]), sys.argv[2]
+try:
+    with terminate_as_interrupt(), open_executor("local", 2) as pool:
+        if case == "idle":  # one worker idle when the stop comes
+            quick, held = pool.submit(calls.quick, folder), pool.submit(calls.hold, folder, "a")
+            quick.result()
+            (folder / "idle").touch()
+            held.result()
+        else:  # two calls held and one queued behind them
+            futures = [pool.submit(calls.hold, folder, name) for name in "abc"]
+            futures[0].result()
+except KeyboardInterrupt:
+    sys.exit(143)
+"""
+
+
+@pytest.mark.parametrize(("case", "ready", "stopped"), [
+    ("idle", ["idle", "a.started"], ["a"]),
+    ("queued", ["a.started", "b.started"], ["a", "b"]),
+], ids=["an-idle-worker", "a-queued-call"])  # fmt: skip
+def test_sigterm_stops_the_pools_calls_and_starts_no_other(tmp_path, case, ready, stopped):
+    """Each call under way meets Ctrl-C (a run checkpoints there) and ends; a call queued
+    behind never starts; an idle worker waits for the pool's end instead of leaving at
+    once, which would break the pool and have it kill the others mid-checkpoint."""
+    (tmp_path / "calls.py").write_text(POOL_CALLS)
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    process = subprocess.Popen(
+        [sys.executable, "-c", POOL_MAIN, str(tmp_path), case],
+        cwd=tmp_path, env=env, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    deadline = time.monotonic() + 120
+    while not all((tmp_path / name).exists() for name in ready):
+        assert process.poll() is None and time.monotonic() < deadline, process.stderr.read()
+        time.sleep(0.05)
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 143 and "Traceback" not in stderr, stderr
+    notes = {p.stem: p.read_text() for p in tmp_path.glob("*.stopped")}
+    assert notes == dict.fromkeys(stopped, "Terminated")
+    assert not (tmp_path / "c.started").exists()
 
 
 # -- on a local Ray instance ------------------------------------------------------------

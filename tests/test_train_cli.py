@@ -217,25 +217,27 @@ def test_training_goes_on_when_an_engine_dies(tmp_path):
 
 
 @pytest.mark.engine
-@pytest.mark.parametrize("jobs", [1, 2])
-def test_sigterm_stops_an_experiment_whose_rerun_resumes_it(tmp_path, jobs):
-    """`vin eval --scratch` on SIGTERM: each run in flight checkpoints (in this process,
-    or in the pool's workers), exit 143 with one line, no process of its left; the same
-    command again resumes the runs to their budget."""
+@pytest.mark.parametrize(("jobs", "seeds"), [(1, 2), (2, 1), (2, 3)])
+def test_sigterm_stops_an_experiment_whose_rerun_resumes_it(tmp_path, jobs, seeds):
+    """`vin eval --scratch` on SIGTERM: each run in flight checkpoints (in this process, or
+    in the pool's workers, an idle one among them or a run queued behind), no other run
+    starts, exit 143 with one line, no process of its left; the same command again
+    resumes the runs to their budget."""
     from test_env_api import wait_gone
 
     runs = tmp_path / "runs"
     args = [
-        "eval", "--scratch", "1bed", "--models", "a2c", "--seeds", "2", "--jobs", str(jobs),
-        "--algo", "a2c", "--envs", "2", "--steps", "5", "--frames", "12000", "--episodes", "1",
-        "--runs", str(runs),
+        "eval", "--scratch", "1bed", "--models", "a2c", "--seeds", str(seeds), "--jobs",
+        str(jobs), "--algo", "a2c", "--envs", "2", "--steps", "5", "--frames", "12000",
+        "--episodes", "1", "--runs", str(runs),
     ]  # fmt: skip
+    in_flight = min(jobs, seeds)
     executable = shutil.which("vin") or str(Path(sys.executable).with_name("vin"))
     process = subprocess.Popen([executable, *args], cwd=tmp_path, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and process.poll() is None:
         logged = [p for p in runs.rglob("progress.csv") if len(p.read_text().splitlines()) > 2]
-        if len(logged) >= jobs:
+        if len(logged) >= in_flight:
             break
         time.sleep(0.2)
     below = descendants(process.pid)
@@ -248,8 +250,8 @@ def test_sigterm_stops_an_experiment_whose_rerun_resumes_it(tmp_path, jobs):
         path.parent.name: torch.load(path, weights_only=True)["update"]
         for path in runs.rglob("checkpoint.pt")
     }
-    assert len(saved) == jobs and all(0 < update < 300 for update in saved.values()), saved
+    assert len(saved) == in_flight and all(0 < u < 300 for u in saved.values()), saved
     result = vin(*args, cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     done = [torch.load(p, weights_only=True)["update"] for p in runs.rglob("checkpoint.pt")]
-    assert done == [300, 300]
+    assert done == [300] * seeds

@@ -40,13 +40,14 @@ import multiprocessing
 import os
 import signal
 import socket
+import threading
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager, suppress
 from typing import Any, Protocol, TypeVar
 
 from vin_doom.doom.folders import WADS_VARIABLE
 from vin_doom.experiments.config import EXECUTORS
-from vin_doom.signals import raise_terminated
+from vin_doom.signals import Terminated, raise_terminated
 
 T = TypeVar("T")
 
@@ -77,15 +78,38 @@ class LocalPool:
     def submit(
         self, fn: Callable[..., T], /, *args: Any, cpus: int = 1, gpus: int = 0
     ) -> concurrent.futures.Future[T]:
-        return self._pool.submit(fn, *args)
+        return self._pool.submit(_pool_call, fn, *args)
+
+
+#: In a pool worker: a call runs now; the pool's submitter asked it to stop (SIGTERM).
+_CALL_RUNNING, _STOPPING = threading.Event(), threading.Event()
 
 
 def _pool_worker_setup() -> None:
     """A pool worker's signals: SIGINT ignored (the submitter decides, so a terminal's
-    Ctrl-C reaches a run once, not twice), SIGTERM `Terminated`, which a run meets as
-    Ctrl-C: it checkpoints and ends."""
+    Ctrl-C reaches a run once, not twice); SIGTERM `_stop`."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, raise_terminated)
+    signal.signal(signal.SIGTERM, _stop)
+
+
+def _stop(number: int, frame: object) -> None:
+    """SIGTERM in a pool worker: the call under way meets `Terminated` as a run meets Ctrl-C
+    (it checkpoints and ends) and a call queued after it never starts. An idle worker
+    waits for the pool's shutdown: a worker that left by itself would break the pool, and
+    the pool would then kill the others mid-checkpoint."""
+    _STOPPING.set()
+    if _CALL_RUNNING.is_set():
+        raise_terminated(number, frame)
+
+
+def _pool_call(fn: Callable[..., T], *args: Any) -> T:
+    if _STOPPING.is_set():
+        raise Terminated
+    _CALL_RUNNING.set()
+    try:
+        return fn(*args)
+    finally:
+        _CALL_RUNNING.clear()
 
 
 @contextmanager
