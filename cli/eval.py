@@ -20,13 +20,7 @@ from vin_doom.experiments.config import EVAL_EPISODES, EXECUTORS, ExperimentConf
 from vin_doom.plans.sets import DEFAULT_SCENE, SETS
 from vin_doom.signals import terminate_as_interrupt
 
-from .common import (
-    check_output,
-    fail,
-    one_line_errors,
-    say,
-    start_env_server,
-)
+from .common import check_output, fail, one_line_errors, say, start_env_server
 from .settings import Settings, help_of, opt, with_settings
 from .train import OPTIONS
 
