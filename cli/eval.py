@@ -26,14 +26,15 @@ from .train import OPTIONS
 
 PANEL = "Experiments"
 DEFAULTS = ExperimentConfig()
-#: ``--models`` as typed: comma-separated.
+#: ``--models`` and ``--thresholds`` as typed: comma-separated.
 MODELS = ",".join(DEFAULTS.models)
+THRESHOLDS = ",".join(f"{t:g}" for t in DEFAULTS.thresholds)
 #: The training settings an experiment's runs share that ``vin eval`` sets (and ``--envs``,
 #: `Envs`, which serves the evaluation of a checkpoint too).
 TRAINING = Settings(
     A2CConfig,
     OPTIONS,
-    fields=("frames", "algo", "num_steps", "shaping", "freeze_tutor"),
+    fields=("frames", "algo", "num_steps", "shaping", "freeze_tutor", "checkpoint_every"),
     defaults=DEFAULTS.train,
     panel=PANEL,
 )
@@ -47,7 +48,7 @@ EXPERIMENT = Settings(
         "ray_address": opt(show_default=False),
         "runs_dir": opt("--runs"),
     },
-    fields=("tutor_frames", "seeds", "threshold", "jobs", "executor", "ray_address", "runs_dir"),
+    fields=("tutor_frames", "seeds", "jobs", "executor", "ray_address", "runs_dir"),
     panel=PANEL,
 )
 Experiment = functools.partial(typer.Option, show_default=False, rich_help_panel=PANEL)
@@ -113,13 +114,16 @@ Scratch = Annotated[
     Experiment(help=f"From-scratch experiment in these sets ({','.join(SETS)}: Fig. 6)."),
 ]
 Models = Annotated[str, Experiment(help=help_of(ExperimentConfig, "models"), show_default=True)]
+Thresholds = Annotated[
+    str, Experiment(help=help_of(ExperimentConfig, "thresholds"), show_default=True)
+]
 Out = Annotated[
     Path | None,
     Experiment(help="Experiment folder (default runs/transfer-2bed-1bed, runs/scratch-...)."),
 ]
 
 
-@with_settings(TRAINING, EXPERIMENT, after="models")
+@with_settings(TRAINING, EXPERIMENT, after="thresholds")
 def eval_command(
     checkpoint: Checkpoint = None,
     scene: Scene = None,
@@ -134,6 +138,7 @@ def eval_command(
     paper: Paper = False,
     scratch: Scratch = None,
     models: Models = MODELS,
+    thresholds: Thresholds = THRESHOLDS,
     out: Out = None,
     **settings: Any,
 ) -> None:
@@ -157,6 +162,7 @@ def eval_command(
         config = ExperimentConfig(
             train=train,
             models=tuple(m.strip() for m in models.split(",") if m.strip()),
+            thresholds=_rates("--thresholds", thresholds),
             eval_episodes=episodes,
             **EXPERIMENT.values(settings),
         )
@@ -263,6 +269,14 @@ def run_experiment(
             folder = experiments.transfer(pairs, config, out, say=say)
     typer.echo((folder / "summary.md").read_text())
     say(f"wrote {folder}/summary.md, summary.json, curves.png, success.png")
+
+
+def _rates(option: str, typed: str) -> tuple[float, ...]:
+    """``0.5,0.8`` as numbers; a one-line error for anything else."""
+    try:
+        return tuple(float(t) for t in typed.split(",") if t.strip())
+    except ValueError:
+        fail(f"{option} {typed!r}: give success rates separated by commas, such as 0.5,0.8")
 
 
 def _resumable() -> str:

@@ -50,7 +50,12 @@ def test_transfer_plan_shares_one_cached_tutor_per_model(tmp_path: Path) -> None
 
 
 def test_config_rejects_nonsense() -> None:
-    for bad in ({"models": ("a2c", "dqn")}, {"seeds": 0}, {"threshold": 1.5}):
+    for bad in (
+        {"models": ("a2c", "dqn")},
+        {"seeds": 0},
+        {"thresholds": (0.5, 1.5)},
+        {"thresholds": ()},
+    ):
         with pytest.raises(ValueError):
             ExperimentConfig(**bad).check()
 
@@ -68,7 +73,7 @@ def test_runs_share_the_training_settings_and_set_their_own(tmp_path: Path) -> N
 def test_settings_record_the_summary_keys_and_any_changed_training_setting() -> None:
     assert list(ExperimentConfig().settings()) == [
         "frames", "tutor_frames", "seeds", "models", "num_envs", "num_steps", "lr", "shaping",
-        "freeze_tutor", "threshold", "eval_episodes", "jobs", "runs_dir",
+        "freeze_tutor", "thresholds", "eval_episodes", "jobs", "runs_dir",
     ]  # fmt: skip
     settings = ExperimentConfig(train=A2CConfig(frames=300, gamma=0.9)).settings()
     assert settings["frames"] == settings["tutor_frames"] == 300 and settings["gamma"] == 0.9
@@ -96,21 +101,41 @@ def test_cli_experiment_options_land_in_the_config(tmp_path: Path, monkeypatch) 
     args = [
         "eval", "--transfer", "2bed:1bed, 3bed:1bed", "--frames", "1000", "--envs", "1",
         "--steps", "5", "--freeze-tutor", "--tutor-frames", "2000", "--seeds", "2",
-        "--models", "a2c,ats", "--jobs", "2", "--threshold", "0.7", "--episodes", "7",
+        "--models", "a2c,ats", "--jobs", "2", "--thresholds", "0.7,0.9", "--episodes", "7",
         "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "t"), "--algo", "a2c",
-        "--shaping", "0",
+        "--shaping", "0", "--checkpoint-every", "3",
     ]  # fmt: skip
     result = CliRunner().invoke(app, args)
     assert result.exit_code == 0, result.output
     train = A2CConfig(
-        frames=1000, num_envs=1, num_steps=5, freeze_tutor=True, algo="a2c", shaping=0.0
+        frames=1000,
+        num_envs=1,
+        num_steps=5,
+        freeze_tutor=True,
+        algo="a2c",
+        shaping=0.0,
+        checkpoint_every=3,
     )
     assert seen["config"] == ExperimentConfig(
-        train=train, tutor_frames=2000, seeds=2, models=("a2c", "ats"), threshold=0.7,
+        train=train, tutor_frames=2000, seeds=2, models=("a2c", "ats"), thresholds=(0.7, 0.9),
         eval_episodes=7, jobs=2, runs_dir=tmp_path / "runs",
     )  # fmt: skip
     assert seen["pairs"] == ["2bed:1bed", "3bed:1bed"] and seen["out"] == tmp_path / "t"
     assert "## summary" in result.output
+
+
+def test_cli_bad_thresholds_are_one_line_errors(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+    from vin_doom.cli import app
+
+    runs = ["--runs", str(tmp_path / "runs")]
+    for typed, reason in (("0.5,x", "separated by commas"), ("0.5,1.5", "in (0, 1]")):
+        result = CliRunner().invoke(
+            app, ["eval", "--scratch", "1bed", "--thresholds", typed, *runs]
+        )
+        assert result.exit_code == 1 and reason in result.output, result.output
+        assert len(result.output.strip().splitlines()) == 1
+    assert not (tmp_path / "runs").exists()  # nothing started
 
 
 def tiny(runs_dir: Path, num_steps: int = 5, **changes) -> ExperimentConfig:

@@ -17,6 +17,7 @@ from vin_doom.experiments.results import (
     read_curve,
     reward_auc,
     run_metrics,
+    speedup,
     spread,
     summarize_panel,
     summary_markdown,
@@ -101,9 +102,10 @@ def test_spread_counts_missing_values() -> None:
 def test_run_metrics_prefer_the_evaluation(tmp_path: Path) -> None:
     evaluation = {"episodes": 20, "success_rate": {"mean": 0.75}, "spl": {"mean": 0.5}}
     run = write_run(tmp_path / "r", [100, 200], [1, 2], [0.2, 0.4], evaluation=evaluation)
-    metrics = run_metrics(run, 200, 0.3)
+    metrics = run_metrics(run, 200, (0.3, 0.5))
     assert metrics["final_success"] == 0.75 and metrics["train_success"] == 0.4
-    assert metrics["frames_to_threshold"] == 200 and metrics["eval_episodes"] == 20
+    assert metrics["frames_to_30"] == 200 and metrics["eval_episodes"] == 20
+    assert metrics["frames_to_50"] is None
 
 
 def fast_and_slow(tmp_path: Path) -> dict[str, list[Path]]:
@@ -120,10 +122,15 @@ def fast_and_slow(tmp_path: Path) -> dict[str, list[Path]]:
 
 
 def test_panel_summary_and_speedup(tmp_path: Path) -> None:
-    panel = summarize_panel(fast_and_slow(tmp_path), 1000, 0.5)
-    assert panel["models"]["ats"]["frames_to_threshold"]["mean"] == 250
-    assert panel["models"]["a2c"]["frames_to_threshold"]["mean"] == 750
-    assert panel["speedup_ats_vs_a2c"] == {"frames_ratio": 3.0, "kind": "estimate"}
+    panel = summarize_panel(fast_and_slow(tmp_path), 1000, (0.5, 0.8))
+    assert panel["models"]["ats"]["frames_to_50"]["mean"] == 250
+    assert panel["models"]["a2c"]["frames_to_50"]["mean"] == 750
+    assert panel["models"]["ats"]["frames_to_80"]["mean"] == 500
+    assert panel["models"]["a2c"]["frames_to_80"] == {"n": 0, "missing": 2}
+    assert list(panel["speedups"]) == ["ats"]  # no TS in this panel
+    to_50 = panel["speedups"]["ats"]["frames_to_50"]
+    assert to_50["frames_ratio"] == 3.0 and to_50["kind"] == "estimate"
+    assert to_50["pairs"]["mean"] == 3.0 and to_50["pairs"]["n"] == 4
     assert (
         panel["models"]["ats"]["reward_auc"]["mean"] > panel["models"]["a2c"]["reward_auc"]["mean"]
     )
@@ -131,20 +138,32 @@ def test_panel_summary_and_speedup(tmp_path: Path) -> None:
 
 def test_speedup_is_a_bound_when_a2c_never_reached(tmp_path: Path) -> None:
     runs = fast_and_slow(tmp_path)
-    panel = summarize_panel(runs, 1000, 0.85)  # ATS reaches 0.85 at 750; A2C never
-    assert panel["speedup_ats_vs_a2c"]["kind"] == "lower_bound"
-    assert panel["speedup_ats_vs_a2c"]["frames_ratio"] == pytest.approx(1000 / 750)
+    panel = summarize_panel(runs, 1000, (0.85,))  # ATS reaches 0.85 at 750; A2C never
+    to_85 = panel["speedups"]["ats"]["frames_to_85"]
+    assert to_85["kind"] == "lower_bound"
+    assert to_85["frames_ratio"] == pytest.approx(1000 / 750)
+
+
+def test_speedup_spread_is_over_every_pair_of_seeds() -> None:
+    model = [{"k": 100.0}, {"k": 200.0}]
+    a2c = [{"k": 400.0}, {"k": None}]  # the second never reached: counts as the budget
+    data = speedup(model, a2c, "k", budget=800)
+    assert data["frames_ratio"] == pytest.approx(600 / 150) and data["kind"] == "lower_bound"
+    assert data["pairs"]["min"] == 2.0 and data["pairs"]["max"] == 8.0
+    assert data["pairs"]["mean"] == pytest.approx((4 + 2 + 8 + 4) / 4)
 
 
 def test_markdown_and_figure(tmp_path: Path) -> None:
     runs = fast_and_slow(tmp_path)
     summary = {
         "title": "Transfer: 2bed:1bed",
-        "settings": {"frames": 1000, "threshold": 0.5, "eval_episodes": 0},
-        "panels": {"2bed:1bed": summarize_panel(runs, 1000, 0.5)},
+        "settings": {"frames": 1000, "thresholds": [0.5, 0.8], "eval_episodes": 0},
+        "panels": {"2bed:1bed": summarize_panel(runs, 1000, (0.5, 0.8))},
     }
     text = summary_markdown(summary)
-    assert "| ATS | 2 |" in text and "3.00x" in text and "(2/2)" in text
+    assert "| ATS | 2 |" in text and "(2/2)" in text and "(0/2)" in text
+    assert "thresholds=0.5,0.8" in text and "frames to 80% |" in text
+    assert "- ATS: to 50%: 3.00x (pairs 3.00" in text and "to 80%: 2.00x (at least)" in text
     figure = plot_panels(
         {"2bed:1bed": runs, "3bed:1bed": runs},
         {"2bed:1bed": 1000, "3bed:1bed": 1000},

@@ -45,8 +45,8 @@ class ExperimentConfig:
     )
     seeds: int = _help(3, "Seeds per model (0, 1, ...).")
     models: tuple[str, ...] = _help(MODELS, f"Agents to train (a subset of {', '.join(MODELS)}).")
-    threshold: float = _help(
-        0.5, "Success rate whose first crossing is reported (frames to threshold)."
+    thresholds: tuple[float, ...] = _help(
+        (0.5, 0.8), "Success rates whose first crossings are reported (frames to each)."
     )
     eval_episodes: int = _help(
         EVAL_EPISODES, "Evaluation episodes per run after training (0: none)."
@@ -86,8 +86,8 @@ class ExperimentConfig:
                 raise ValueError(f"{name} must be >= 1")
         if self.eval_episodes < 0:
             raise ValueError("eval_episodes must be >= 0")
-        if not 0 < self.threshold <= 1:
-            raise ValueError("threshold must be in (0, 1]")
+        if not self.thresholds or not all(0 < t <= 1 for t in self.thresholds):
+            raise ValueError("thresholds must be one or more success rates in (0, 1]")
         self._check_executor()
         # The shared settings alone: a tutor is each run's own, and so is freezing it.
         dataclasses.replace(self.train, tutor=None, freeze_tutor=False).check()
@@ -117,7 +117,7 @@ class ExperimentConfig:
             "seeds": self.seeds,
             "models": ",".join(self.models),
             **training,
-            "threshold": self.threshold,
+            "thresholds": list(self.thresholds),
             "eval_episodes": self.eval_episodes,
             "jobs": self.jobs,
             **({"executor": self.executor} if self.executor != "local" else {}),

@@ -253,7 +253,7 @@ def _finish(
         "settings": config.settings(),
         **(extra or {}),
         "panels": {
-            name: summarize_panel(panel, budgets[name], config.threshold)
+            name: summarize_panel(panel, budgets[name], config.thresholds)
             for name, panel in runs.items()
         },
     }

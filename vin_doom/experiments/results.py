@@ -11,11 +11,15 @@ Metrics of one run, all against *game frames* (agent steps x frame skip, all env
 - ``reward_auc``: the area under the training reward curve (the episodic return averaged
   over the last 100 episodes) divided by the frame budget, i.e. the mean return over
   training: higher means it learned sooner, the paper's "learns faster" in one number;
-- ``frames_to_threshold``: the first game frame at which the training success rate
-  (last 100 episodes, once at least `MIN_EPISODES` have finished) reached the threshold;
-  ``None`` if it never did.
+- ``frames_to_50``, ``frames_to_80`` (one per threshold, `threshold_key`): the first game
+  frame at which the training success rate (last 100 episodes, once at least
+  `MIN_EPISODES` have finished) reached the threshold; ``None`` if it never did. Training
+  success, not evaluation success: the runs log it every few updates for free, while an
+  evaluation curve would cost a greedy evaluation per point.
 
-Over seeds each metric is reported as mean, standard deviation (ddof=1), min and max.
+Over seeds each metric is reported as mean, standard deviation (ddof=1), min and max. The
+speed-up of a tutored model (TS, ATS) over A2C is A2C's mean frames to a threshold over
+the model's, with the spread of the ratio over every pair of their seeds.
 """
 
 from __future__ import annotations
@@ -112,7 +116,12 @@ def reward_auc(curve: Curve, budget: float) -> float:
     return float(np.trapezoid(values, grid) / budget)
 
 
-def run_metrics(run_dir: Path, budget: float, threshold: float) -> dict[str, Any]:
+def threshold_key(threshold: float) -> str:
+    """The metric of the frames to ``threshold``: ``frames_to_80`` for 0.8."""
+    return f"frames_to_{round(threshold * 100)}"
+
+
+def run_metrics(run_dir: Path, budget: float, thresholds: Sequence[float]) -> dict[str, Any]:
     """The metrics of one run folder (see the module docstring)."""
     curve = read_curve(run_dir / PROGRESS_NAME)
     metrics: dict[str, Any] = {
@@ -121,7 +130,7 @@ def run_metrics(run_dir: Path, budget: float, threshold: float) -> dict[str, Any
         "train_success": _finite(curve.success[-1]),
         "train_spl": _finite(curve.spl[-1]),
         "reward_auc": reward_auc(curve, budget),
-        "frames_to_threshold": frames_to_threshold(curve, threshold),
+        **{threshold_key(t): frames_to_threshold(curve, t) for t in thresholds},
     }
     evaluation = run_dir / EVAL_NAME
     if evaluation.is_file():
@@ -150,47 +159,64 @@ def spread(values: Sequence[float | None]) -> dict[str, Any]:
     return out
 
 
-METRICS = ("final_success", "final_spl", "reward_auc", "frames_to_threshold")
+METRICS = ("final_success", "final_spl", "reward_auc")
+#: The models a speed-up compares with A2C (from scratch): the tutored ones.
+TUTORED = ("ts", "ats")
 
 
 def summarize_panel(
-    runs: Mapping[str, Sequence[Path]], budget: float, threshold: float
+    runs: Mapping[str, Sequence[Path]], budget: float, thresholds: Sequence[float]
 ) -> dict[str, Any]:
-    """Per model: each seed's metrics and their spread; the ATS-vs-A2C speed-ups."""
+    """Per model: each seed's metrics and their spread; each tutored model's speed-ups over
+    A2C, per threshold."""
+    keys = [threshold_key(t) for t in thresholds]
     models: dict[str, Any] = {}
     for model, run_dirs in runs.items():
-        per_run = [run_metrics(d, budget, threshold) for d in run_dirs]
+        per_run = [run_metrics(d, budget, thresholds) for d in run_dirs]
         models[model] = {
             "runs": per_run,
-            **{m: spread([r[m] for r in per_run]) for m in METRICS},
+            **{m: spread([r[m] for r in per_run]) for m in (*METRICS, *keys)},
         }
-    return {"models": models, "speedup_ats_vs_a2c": _speedup(models, budget)}
+    speedups = {
+        model: {key: speedup(models[model]["runs"], models["a2c"]["runs"], key, budget)
+                for key in keys}
+        for model in TUTORED
+        if model in models and "a2c" in models
+    }  # fmt: skip
+    return {"models": models, "speedups": speedups}
 
 
-def _speedup(models: Mapping[str, Any], budget: float) -> dict[str, Any] | None:
-    """A2C's frames to the threshold over ATS's, from the seeds' means.
+def speedup(
+    runs: Sequence[Mapping[str, Any]],
+    a2c_runs: Sequence[Mapping[str, Any]],
+    key: str,
+    budget: float,
+) -> dict[str, Any]:
+    """A2C's mean frames to a threshold (metric ``key``) over the model's, and the spread of
+    that ratio over every (A2C seed, model seed) pair.
 
     A seed that never reached the threshold counts as the budget, which makes the ratio a
     bound rather than an estimate: ``kind`` says which (``estimate``, ``lower_bound`` when
-    only A2C has such seeds, ``upper_bound`` when only ATS has, ``undefined`` otherwise).
+    only A2C has such seeds, ``upper_bound`` when only the model has, ``undefined``
+    otherwise).
     """
-    if "ats" not in models or "a2c" not in models:
-        return None
 
-    def mean_frames(model: str) -> tuple[float, bool]:
-        values = [r["frames_to_threshold"] for r in models[model]["runs"]]
+    def frames(of: Sequence[Mapping[str, Any]]) -> tuple[np.ndarray, bool]:
+        values = [r[key] for r in of]
         censored = any(v is None for v in values)
-        return float(np.mean([budget if v is None else v for v in values])), censored
+        return np.array([budget if v is None else v for v in values], dtype=float), censored
 
-    ats, ats_censored = mean_frames("ats")
-    a2c, a2c_censored = mean_frames("a2c")
+    model, model_censored = frames(runs)
+    a2c, a2c_censored = frames(a2c_runs)
     kind = {
         (False, False): "estimate",
         (False, True): "lower_bound",
         (True, False): "upper_bound",
         (True, True): "undefined",
-    }[(ats_censored, a2c_censored)]
-    return {"frames_ratio": a2c / ats if ats > 0 else None, "kind": kind}
+    }[(model_censored, a2c_censored)]
+    pairs = [a / m for a in a2c for m in model if m > 0]
+    ratio = float(a2c.mean() / model.mean()) if model.mean() > 0 else None
+    return {"frames_ratio": ratio, "kind": kind, "pairs": spread(pairs)}
 
 
 # -- figures ------------------------------------------------------------------------------
@@ -255,11 +281,11 @@ def plot_panels(
 def summary_markdown(summary: Mapping[str, Any]) -> str:
     """``summary.md``: the settings, then one table per panel, then the speed-ups."""
     settings = summary["settings"]
-    threshold = settings["threshold"]
+    thresholds = [float(t) for t in settings["thresholds"]]
     lines = [
         f"# {summary['title']}",
         "",
-        "Settings: " + ", ".join(f"{k}={v}" for k, v in settings.items()),
+        "Settings: " + ", ".join(f"{k}={_setting(v)}" for k, v in settings.items()),
         "",
         "Figures are mean ± sd over seeds [min, max]. Frames are game frames (agent steps x "
         "frame skip, all envs). Final success and SPL: "
@@ -268,38 +294,65 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
             if settings.get("eval_episodes")
             else "the last 100 training episodes"
         )
-        + f"; AUC: mean training reward over the budget; frames to {threshold:.0%}: first "
-        "frame the training success rate (last 100 episodes) reached it, 'n/k' seeds reached.",
+        + "; AUC: mean training reward over the budget; frames to X%: first frame the "
+        "training success rate (last 100 episodes) reached X%, 'n/k' seeds reached it.",
         "",
     ]
     for name, panel in summary["panels"].items():
-        lines += [
-            f"## {name}",
-            "",
-            "| model | seeds | final success | final SPL | reward AUC | "
-            f"frames to {threshold:.0%} |",
-            "| --- | --- | --- | --- | --- | --- |",
-        ]
-        for model, data in panel["models"].items():
-            label = MODEL_LABELS.get(model, model)
-            frames = data["frames_to_threshold"]
-            reached = f"{frames['n']}/{frames['n'] + frames['missing']}"
-            lines.append(
-                f"| {label} | {len(data['runs'])} | {_fmt(data['final_success'])} | "
-                f"{_fmt(data['final_spl'])} | {_fmt(data['reward_auc'])} | "
-                f"{_fmt(frames, integer=True)} ({reached}) |"
-            )
-        speedup = panel.get("speedup_ats_vs_a2c")
-        if speedup and speedup["frames_ratio"] is not None:
-            bound = {"estimate": "", "lower_bound": " (at least)", "upper_bound": " (at most)"}
-            kind = bound.get(speedup["kind"], " (undefined: seeds of both missed the threshold)")
-            lines += [
-                "",
-                f"ATS vs A2C speed-up (A2C's mean frames to {threshold:.0%} / ATS's): "
-                f"{speedup['frames_ratio']:.2f}x{kind}",
-            ]
+        lines += [f"## {name}", "", *_panel_table(panel, thresholds)]
+        lines += _speedup_lines(panel.get("speedups", {}), thresholds)
         lines.append("")
     return "\n".join(lines)
+
+
+def _panel_table(panel: Mapping[str, Any], thresholds: Sequence[float]) -> list[str]:
+    heads = "".join(f" frames to {t:.0%} |" for t in thresholds)
+    lines = [
+        f"| model | seeds | final success | final SPL | reward AUC |{heads}",
+        "| --- | --- | --- | --- | --- |" + " --- |" * len(thresholds),
+    ]
+    for model, data in panel["models"].items():
+        cells = ""
+        for threshold in thresholds:
+            frames = data[threshold_key(threshold)]
+            cells += f" {_fmt(frames, integer=True)} ({frames['n']}/{len(data['runs'])}) |"
+        lines.append(
+            f"| {MODEL_LABELS.get(model, model)} | {len(data['runs'])} | "
+            f"{_fmt(data['final_success'])} | {_fmt(data['final_spl'])} | "
+            f"{_fmt(data['reward_auc'])} |{cells}"
+        )
+    return lines
+
+
+def _speedup_lines(
+    speedups: Mapping[str, Mapping[str, Any]], thresholds: Sequence[float]
+) -> list[str]:
+    if not speedups:
+        return []
+    bound = {"estimate": "", "lower_bound": " (at least)", "upper_bound": " (at most)"}
+    lines = [
+        "",
+        "Speed-up over A2C: A2C's mean frames to X% / the model's; over every pair of seeds "
+        "the ratio's mean ± sd [min, max]. A seed that never reached X% counts as the budget.",
+        "",
+    ]
+    for model, per_key in speedups.items():
+        cells = []
+        for threshold in thresholds:
+            data = per_key[threshold_key(threshold)]
+            if data["kind"] == "undefined" or data["frames_ratio"] is None:
+                cells.append(f"to {threshold:.0%}: undefined (seeds of both missed it)")
+            else:
+                cells.append(
+                    f"to {threshold:.0%}: {data['frames_ratio']:.2f}x{bound[data['kind']]} "
+                    f"(pairs {_fmt(data['pairs'])})"
+                )
+        lines.append(f"- {MODEL_LABELS.get(model, model)}: " + "; ".join(cells))
+    return lines
+
+
+def _setting(value: Any) -> str:
+    return ",".join(str(v) for v in value) if isinstance(value, list | tuple) else str(value)
 
 
 def _fmt(stats: Mapping[str, Any], *, integer: bool = False) -> str:
