@@ -170,4 +170,8 @@ def test_markdown_and_figure(tmp_path: Path) -> None:
         tmp_path / "curves.png",
     )
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    rates = plot_panels(
+        {"2bed:1bed": runs}, {"2bed:1bed": 1000}, tmp_path / "s.png", metric="success"
+    )
+    assert rates.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not list(tmp_path.glob(".curves.png*"))

@@ -47,6 +47,8 @@ MIN_EPISODES = 20
 #: How figures and tables name the models (`vin_doom.agents.config.MODELS`).
 MODEL_LABELS = {"a2c": "A2C", "ts": "TS", "ats": "ATS"}
 MODEL_COLOURS = {"a2c": "tab:blue", "ts": "tab:green", "ats": "tab:red"}
+#: Curve metrics that are rates in [0, 1].
+RATES = ("success", "spl")
 
 
 @dataclass(frozen=True)
@@ -231,8 +233,11 @@ def plot_panels(
     ylabel: str = "episodic reward (last 100 episodes)",
 ) -> Path:
     """One panel per experiment (2 columns when there are several, as the paper's Fig. 6
-    and 7): per model the mean over seeds and a band of +-1 sd, against game frames, from
-    the point where `MIN_EPISODES` episodes have finished."""
+    and 7): per model the mean over seeds, a band of +-1 sd and each seed as a thin line,
+    against game frames, from the point where `MIN_EPISODES` episodes have finished.
+
+    A rate's band stops at 0 and 1: seeds that split into learners and non-learners give
+    an sd that would otherwise reach past both."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -260,8 +265,13 @@ def plot_panels(
             colour = MODEL_COLOURS.get(model)
             seeds = f"{len(run_dirs)} seed{'s' if len(run_dirs) > 1 else ''}"
             label = f"{MODEL_LABELS.get(model, model)} ({seeds})"
+            low, high = mean - sd, mean + sd
+            if metric in RATES:
+                low, high = np.clip(low, 0.0, 1.0), np.clip(high, 0.0, 1.0)
             axis.plot(grid, mean, color=colour, label=label, linewidth=1.6)
-            axis.fill_between(grid, mean - sd, mean + sd, color=colour, alpha=0.2, linewidth=0)
+            axis.fill_between(grid, low, high, color=colour, alpha=0.15, linewidth=0)
+            if len(curves) > 1:
+                axis.plot(grid, curves.T, color=colour, linewidth=0.6, alpha=0.5)
         axis.set_title(name)
         axis.set_xlabel("game frames")
         axis.set_ylabel(ylabel)
