@@ -17,8 +17,9 @@ from vin_doom.agents.config import MODELS, A2CConfig
 #: Where the runs go (`vin_doom.experiments.executors`): this machine's process pool, or Ray.
 EXECUTORS = ("local", "ray")
 
-#: Game frames per run of an experiment, tutors included unless told otherwise.
-EXPERIMENT_FRAMES = 500_000
+#: Game frames per run of an experiment, tutors included unless told otherwise: 4bed needs
+#: about 700k before A2C from scratch passes 50% training success (docs/results.md).
+EXPERIMENT_FRAMES = 1_000_000
 #: Evaluation episodes: ``vin eval``'s default, and each experiment run's after training.
 EVAL_EPISODES = 100
 #: Training settings each run sets for itself (which agent, where, which seed, which tutor).
