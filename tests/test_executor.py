@@ -68,7 +68,7 @@ def test_tutors_finish_before_any_run_that_needs_them_is_submitted(tmp_path, mon
     train = dataclasses.replace(ExperimentConfig().train, num_envs=3)
     config = ExperimentConfig(train=train, seeds=2, runs_dir=tmp_path, models=("a2c", "ats"))
     paper.transfer(["2bed:1bed", "3bed:1bed"], config)
-    tutors = {"ats-2bed-f500000", "ats-3bed-f500000"}
+    tutors = {f"ats-{source}-f{config.tutor_budget}" for source in ("2bed", "3bed")}
     first_target = next(i for i, (_, name, _) in enumerate(threads.log) if name not in tutors)
     assert {name for _, name, _ in threads.log[:first_target]} == tutors
     assert len(threads.log[:first_target]) == 4  # both submitted, both done
