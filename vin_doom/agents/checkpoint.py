@@ -31,7 +31,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from vin_doom.agents.config import AUX_WEIGHTS
+from vin_doom.agents.config import AUX_WEIGHTS, TUTORED
 from vin_doom.agents.models import (
     ActorCritic,
     make_model,
@@ -253,7 +253,7 @@ def model_from_checkpoint(data: Mapping[str, Any]) -> ActorCritic:
 def tutor_state(data: Mapping[str, Any]) -> dict[str, torch.Tensor]:
     """The tutor weights (``tutor.*`` keys, prefix removed) of a TS/ATS checkpoint."""
     source = str(data.get("path", "checkpoint"))
-    if data["model"] not in ("ts", "ats"):
+    if data["model"] not in TUTORED:
         raise CheckpointError(
             f"{source}: an {data['model']} checkpoint has no tutor; a tutor comes from a "
             "ts or ats checkpoint"

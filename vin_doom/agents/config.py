@@ -23,6 +23,8 @@ from vin_doom.doom.rewards import REWARD_PRESETS
 
 #: The paper's three agents: A2C, tutor-student and attention-based tutor-student.
 MODELS = ("a2c", "ts", "ats")
+#: The models with a tutor (TS, ATS): they can start from one trained elsewhere.
+TUTORED = ("ts", "ats")
 #: What a model's feature extractors compute in (`vin_doom.agents.models.ActorCritic.precision`):
 #: bf16 is bfloat16 autocast; the weights, the heads and Adam stay float32, so values and
 #: log-probabilities keep float32 resolution.
@@ -327,7 +329,7 @@ class A2CConfig:
             raise ValueError(f"unknown device {self.device!r}; choose {choices(DEVICES)}")
         if self.precision not in PRECISIONS:
             raise ValueError(f"unknown precision {self.precision!r}; choose {choices(PRECISIONS)}")
-        if (self.tutor or self.freeze_tutor) and self.model == "a2c":
+        if (self.tutor or self.freeze_tutor) and self.model not in TUTORED:
             raise ValueError("--tutor and --freeze-tutor need a ts or ats model (a2c has no tutor)")
         from vin_doom.envs.scene import SceneNotFoundError, is_scene_set, resolve_scenes
 

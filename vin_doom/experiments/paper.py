@@ -41,7 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from vin_doom.agents.checkpoint import CHECKPOINT_NAME, load_checkpoint
-from vin_doom.agents.config import A2CConfig
+from vin_doom.agents.config import TUTORED, A2CConfig
 from vin_doom.agents.evaluate import evaluate
 from vin_doom.agents.trainer import check_resumable, train
 from vin_doom.experiments.config import ExperimentConfig
@@ -55,8 +55,6 @@ from vin_doom.experiments.results import (
 from vin_doom.files import write_atomic
 from vin_doom.plans.sets import CANONICAL_SCENES, SETS
 
-#: The models that learn from a tutor trained in the source maze(s).
-TUTORED = ("ts", "ats")
 #: The four transfer pairs of the paper's Fig. 7.
 PAPER_PAIRS = ("2bed:1bed", "2bed:4bed", "3bed:1bed", "3bed:4bed")
 #: Seed of the evaluation episodes' starts, the same for every run.

@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from vin_doom.agents.config import TUTORED
 from vin_doom.agents.progress import PROGRESS_NAME
 
 #: A run's evaluation after training, beside its ``progress.csv``.
@@ -162,8 +163,6 @@ def spread(values: Sequence[float | None]) -> dict[str, Any]:
 
 
 METRICS = ("final_success", "final_spl", "reward_auc")
-#: The models a speed-up compares with A2C (from scratch): the tutored ones.
-TUTORED = ("ts", "ats")
 
 
 def summarize_panel(
