@@ -42,7 +42,8 @@ from vin_doom.envs.wrappers import (
 
 class Buffers(gym.Env):
     """A stand-in for `VinEnv`'s Dict observation: random RGB, depth and labels buffers
-    (120 x 160), the goal's pixels in a known block."""
+    (120 x 160), the goal's pixels in a known block: labelled, and pure red in the RGB frame,
+    whose other pixels are never redder than green."""
 
     def __init__(self) -> None:
         self.observation_space = spaces.Dict(
@@ -59,8 +60,11 @@ class Buffers(gym.Env):
         rng = self.np_random
         labels = np.full((120, 160), LABEL_WALL, np.uint8)
         labels[:60, :80] = LABEL_GOAL  # the top-left quarter
+        rgb = rng.integers(0, 256, (120, 160, 3), dtype=np.uint8)
+        rgb[..., 0] = np.minimum(rgb[..., 0], rgb[..., 1])
+        rgb[:60, :80] = (200, 0, 0)
         return {
-            "rgb": rng.integers(0, 256, (120, 160, 3), dtype=np.uint8),
+            "rgb": rgb,
             "depth": rng.integers(0, 256, (120, 160), dtype=np.uint8),
             "labels": labels,
             "pointgoal": np.array([256.0, math.pi / 3], np.float32),  # 4 m, 60 degrees left
@@ -114,8 +118,9 @@ def test_unknown_or_unobserved_targets_are_refused():
         wrap_for_training(Buffers(), targets=("normals",))
     env = Buffers()
     env.observation_space = spaces.Dict({"rgb": env.observation_space["rgb"]})
-    with pytest.raises(ValueError, match="labels"):
-        wrap_for_training(env, targets=("goal",))
+    with pytest.raises(ValueError, match="depth"):
+        wrap_for_training(env, targets=("goal", "depth"))
+    assert set(wrap_for_training(env, targets=("goal",)).observation_space) == {"frames", "goal"}
 
 
 def test_every_target_has_a_source_a_scale_and_a_weight():

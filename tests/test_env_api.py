@@ -14,12 +14,16 @@ import numpy as np
 import pytest
 
 import vin_doom
+from vin_doom.envs.env import LABEL_GOAL
 from vin_doom.envs.vector import make_vector_env
 from vin_doom.envs.wrappers import (
+    AUX_SIZE,
     GrayscaleFrame,
     PixelObservation,
     ResizeFrame,
+    goal_pixels,
     make_training_env,
+    resize,
     wrap_for_training,
 )
 from vin_doom.world.oracle import GeodesicOracle
@@ -241,6 +245,35 @@ def test_make_with_max_episode_steps_truncates_once(in_tmp_cwd):
         assert flags == [False] * 4 + [True]
     finally:
         env.close()
+
+
+@pytest.mark.engine
+@pytest.mark.parametrize("scene", ["1bed", "4bed"])
+def test_the_goal_s_colour_marks_the_pixels_the_labels_buffer_calls_goal(make_env, scene):
+    # The goal target comes from the RGB frame (goal_pixels), not the labels buffer: on the
+    # frames of a walk to the goal the two must agree, pixel by pixel and as 16 x 16 maps.
+    env = make_env(scene, observations=("rgb", "labels", "pose"))
+    obs, _ = env.reset(seed=3)
+    oracle = GeodesicOracle(env.scene.info.grid, env.scene.info.placement.goal)
+    both = missed = extra = 0
+    worst = 0  # the largest difference of one cell of the two maps, of 255
+    for _ in range(env.max_episode_steps):
+        labelled, coloured = obs["labels"] == LABEL_GOAL, goal_pixels(obs["rgb"])
+        both += int((labelled & coloured).sum())
+        missed += int((labelled & ~coloured).sum())
+        extra += int((coloured & ~labelled).sum())
+        maps = [
+            resize(np.where(m, 255, 0).astype(np.uint8), AUX_SIZE) for m in (labelled, coloured)
+        ]
+        worst = max(worst, int(np.abs(maps[0].astype(int) - maps[1]).max()))
+        x, y, heading = obs["pose"]
+        obs, _, terminated, truncated, _ = env.step(oracle.act(x, y, math.degrees(heading)))
+        if terminated or truncated:
+            break
+    assert terminated and both > 1000  # the pillar filled many frames
+    # Margins under what walks in both scenes give (docs/speed.md).
+    assert both / (both + missed) > 0.97 and both / (both + extra) > 0.9
+    assert worst <= 40
 
 
 @pytest.mark.engine

@@ -176,7 +176,7 @@ class A2CConfig:
     aux_goal: float | None = _per_algo(
         "aux_goal",
         "Weight of the auxiliary goal loss: a head predicts where the goal's pixels are (the "
-        "labels buffer). 0: no head.",
+        "red pillar's, by colour). 0: no head.",
     )
     aux_pointgoal: float | None = _per_algo(
         "aux_pointgoal",

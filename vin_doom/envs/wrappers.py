@@ -31,7 +31,6 @@ from gymnasium import spaces
 from gymnasium.wrappers import FrameStackObservation, RecordEpisodeStatistics
 from PIL import Image
 
-from vin_doom.envs.env import LABEL_GOAL
 from vin_doom.plans.sets import DEFAULT_SCENE
 
 #: The paper's preprocessing: 84x84 grayscale frames, 4 stacked.
@@ -43,7 +42,7 @@ _LUMA = (0.2125, 0.7154, 0.0721, 0.0)
 
 #: Auxiliary targets a training env can return beside the frames (`wrap_for_training`): what
 #: the model learns to predict from the frames, not what it sees. ``depth``: the depth
-#: buffer; ``goal``: the share of goal pixels (the labels buffer), each a coarse map;
+#: buffer; ``goal``: the share of goal pixels (`goal_pixels`), each a coarse map;
 #: ``pointgoal``: where the goal is from the player (distance, cosine and sine of the
 #: bearing), which only knowing where in the apartment the view is taken can predict.
 AUX_TARGETS = ("depth", "goal", "pointgoal")
@@ -53,9 +52,20 @@ AUX_SIZE = (16, 16)
 #: The uint8 array each target is, as the model's head predicts it.
 AUX_SHAPES = {"depth": AUX_SIZE, "goal": AUX_SIZE, "pointgoal": (1, 3)}
 #: The `VinEnv` observation each target is computed from.
-AUX_SOURCES = {"depth": "depth", "goal": "labels", "pointgoal": "pointgoal"}
+AUX_SOURCES = {"depth": "depth", "goal": "rgb", "pointgoal": "pointgoal"}
 #: Map units at which the ``pointgoal`` target's distance saturates (16 m).
 POINTGOAL_RANGE = 1024.0
+
+
+def goal_pixels(rgb: np.ndarray) -> np.ndarray:
+    """Where an ``(H, W, 3)`` frame shows the goal pillar (`vin_doom.envs.env.GOAL_THING`):
+    the pixels whose red is more than twice their green and blue (+16). The pillar is the one
+    patch of saturated red the scenarios draw (a few floor texels pass too), so the RGB frame
+    the policy already renders gives the goal target without the labels buffer, which costs
+    ~40% of the engine's speed; tests/test_env_api.py checks the two agree on real frames."""
+    red = rgb[..., 0].astype(np.int16)
+    rest = np.maximum(rgb[..., 1], rgb[..., 2]).astype(np.int16)
+    return red > 2 * rest + 16
 
 
 def grayscale(rgb: np.ndarray) -> np.ndarray:
@@ -164,7 +174,7 @@ class FramesAndTargets(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
                 out[target] = encode_pointgoal(source)
                 continue
             if target == "goal":
-                source = np.where(source == LABEL_GOAL, 255, 0).astype(np.uint8)
+                source = np.where(goal_pixels(source), 255, 0).astype(np.uint8)
             out[target] = resize(source, AUX_SIZE)
         return out
 
