@@ -37,6 +37,7 @@ TUNED = (
     "adam_eps",
     "ent_coef",
     "vf_coef",
+    "value_huber",
     "max_grad_norm",
     "gae_lambda",
     "clip_coef",

@@ -24,6 +24,7 @@ from test_a2c import (  # the corridor and its helpers; _single_thread is an aut
 from vin_doom.agents.a2c import n_step_returns
 from vin_doom.agents.checkpoint import CHECKPOINT_NAME, CheckpointError, load_checkpoint
 from vin_doom.agents.config import ALGO_DEFAULTS, PPO_FIELDS, A2CConfig
+from vin_doom.agents.learner import value_error
 from vin_doom.agents.ppo import epoch_orders, estimate, gae, minibatches
 from vin_doom.agents.progress import CSV_FIELDS, PPO_COLUMNS, prepare_progress_csv
 from vin_doom.agents.rollout import Rollout
@@ -245,6 +246,29 @@ def test_reward_scale_is_the_learner_s_units_not_the_log_s(tmp_path):
     assert not same_parameters(plain.model, run_scaled("quarter", 1.0, 0.25).model)
     with pytest.raises(ValueError, match="reward_scale"):
         A2CConfig(reward_scale=0.0).check()
+
+
+def test_value_error_is_squared_up_to_the_huber_threshold_and_its_tangent_past_it():
+    error = torch.tensor([-3.0, -1.0, -0.5, 0.0, 0.5, 1.0, 3.0], requires_grad=True)
+    assert torch.equal(value_error(error, None), error**2)
+    loss = value_error(error, 1.0)
+    assert loss.tolist() == [5.0, 1.0, 0.25, 0.0, 0.25, 1.0, 5.0]
+    loss.sum().backward()
+    assert error.grad.tolist() == [-2.0, -2.0, -1.0, 0.0, 1.0, 2.0, 2.0]  # slope bounded at 2
+
+
+@pytest.mark.parametrize("algo", ["a2c", "ppo"])
+def test_value_huber_changes_only_the_updates_it_reaches(tmp_path, algo):
+    # A threshold past every error trains as the squared error does, bit for bit; a small
+    # one trains differently. The corridor's returns reach 1, so errors pass 0.01.
+    def trained(name, huber):
+        return run(ppo(tmp_path, name, algo=algo, frames=3 * 10, value_huber=huber)).model
+
+    squared = trained("squared", None)
+    assert same_parameters(squared, trained("far", 1e6))
+    assert not same_parameters(squared, trained("near", 0.01))
+    with pytest.raises(ValueError, match="value_huber"):
+        A2CConfig(value_huber=0.0).check()
 
 
 def test_target_kl_stops_an_update_s_epochs(tmp_path):

@@ -14,7 +14,7 @@ from torch import nn
 from vin_doom.agents import distributed
 from vin_doom.agents.auxiliary import auxiliary_loss
 from vin_doom.agents.config import A2CConfig
-from vin_doom.agents.learner import gradient_step
+from vin_doom.agents.learner import gradient_step, value_error
 from vin_doom.agents.models import ActorCritic
 from vin_doom.agents.rollout import Rollout
 
@@ -89,7 +89,8 @@ def learn(
         ratio = (log_prob.detach() - rollout.log_probs.flatten()).exp().clamp(max=1.0)
         advantages = advantages * ratio
     policy_loss = -(advantages * log_prob * mask).sum() / count
-    value_loss = ((rollout.returns.flatten() - new_value.flatten()) ** 2 * mask).sum() / count
+    error = new_value.flatten() - rollout.returns.flatten()
+    value_loss = (value_error(error, config.value_huber) * mask).sum() / count
     entropy_mean = (entropy * mask).sum() / count
     targets = {name: target.flatten(0, 1) for name, target in rollout.targets.items()}
     aux_loss, aux_logged = auxiliary_loss(predictions, targets, config.aux_weights, mask)

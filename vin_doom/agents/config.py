@@ -157,6 +157,12 @@ class A2CConfig:
     adam_eps: float = _help(1e-5, "Adam epsilon.")
     ent_coef: float = _help(0.01, "Entropy bonus weight.")
     vf_coef: float = _help(0.5, "Value loss weight.")
+    value_huber: float | None = _help(
+        None,
+        "Value loss: squared error up to this error, linear past it (twice the Huber loss, so "
+        "the two agree below it), which bounds the gradient of a return the critic cannot "
+        "yet predict. Default off: squared error throughout.",
+    )
     max_grad_norm: float = _help(0.5, "Gradient norm clip.")
     gae_lambda: float = _help(0.95, "PPO: lambda of the generalised advantage estimate (GAE).")
     clip_coef: float = _help(
@@ -315,6 +321,8 @@ class A2CConfig:
             raise ValueError("auxiliary loss weights must be >= 0")
         if not resolved.reward_scale > 0:
             raise ValueError("reward_scale must be > 0")
+        if self.value_huber is not None and not self.value_huber > 0:
+            raise ValueError("value_huber must be > 0")
         if not 0 < resolved.curriculum_start <= 1:
             raise ValueError("curriculum_start must be in (0, 1]")
         if not 0 < resolved.curriculum_target <= 1:

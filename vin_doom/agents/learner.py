@@ -134,6 +134,18 @@ def gradient_step(
     return grad_norm
 
 
+def value_error(error: torch.Tensor, huber: float | None) -> torch.Tensor:
+    """The value loss of each step's ``error`` (prediction - return), before either
+    algorithm's own factor: ``error**2``, or past ``huber`` the line that continues it with
+    its slope there (``2 * huber * |error| - huber**2``), so one surprising return moves the
+    critic, and the features it shares, a bounded amount."""
+    squared = error**2
+    if huber is None:
+        return squared
+    size = error.abs()
+    return torch.where(size <= huber, squared, 2 * huber * size - huber**2)
+
+
 def make_learner(
     model: nn.Module, update: Update, overlap: bool, actor_precision: str | None = None
 ) -> Learner:

@@ -24,7 +24,7 @@ from torch import nn
 from vin_doom.agents import distributed
 from vin_doom.agents.auxiliary import auxiliary_loss
 from vin_doom.agents.config import A2CConfig
-from vin_doom.agents.learner import gradient_step
+from vin_doom.agents.learner import gradient_step, value_error
 from vin_doom.agents.models import ActorCritic
 from vin_doom.agents.rollout import Rollout
 
@@ -169,10 +169,10 @@ def _step(
         -advantages * ratio, -advantages * ratio.clamp(1 - clip, 1 + clip)
     ).mean()
     new_value, returns, old_value = new_value.flatten(), minibatch["returns"], minibatch["values"]
-    value_loss = (new_value - returns) ** 2
+    value_loss = value_error(new_value - returns, config.value_huber)
     if config.clip_vloss:
         clipped = old_value + (new_value - old_value).clamp(-clip, clip)
-        value_loss = torch.max(value_loss, (clipped - returns) ** 2)
+        value_loss = torch.max(value_loss, value_error(clipped - returns, config.value_huber))
     value_loss = 0.5 * value_loss.mean()
     entropy_mean = entropy.mean()
     aux_loss, aux_logged = auxiliary_loss(predictions, targets, config.aux_weights)
