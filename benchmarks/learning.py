@@ -1,7 +1,7 @@
 """Sample efficiency and speed of `vin train` against Stable-Baselines3 PPO, side by side.
 
 Run: python benchmarks/learning.py [--scene 4bed] [--frames 1000000] [--seeds 0,1]
-     [--only vin,sb3] [--model a2c] [--algo ppo] [--out runs/learning]
+     [--only vin,sb3] [--model a2c] [--algo ppo] [--sb3-net nature] [--out runs/learning]
 
 Both train on the same env (`make_training_env(scene, shaping=1)`: 4 stacked 84x84
 grayscale frames, frame skip 4, the geodesic shaping), for the same budget in game frames,
@@ -11,6 +11,9 @@ and `vin eval`; SB3 is its PPO("CnnPolicy") with CleanRL's Atari settings (8 env
 rollouts, minibatches of 256, 4 epochs, clip 0.1, GAE 0.95, lr 2.5e-4, entropy 0.01). The
 table gives, per run, the evaluation success rate with its 95% Wilson interval, SPL, the
 wall time of training and its game frames/s, and the frames/s ratio of vin-doom to SB3.
+``--sb3-net vin`` gives SB3 vin-doom's A2C trunk in place of its NatureCNN (three
+convolutions where the paper's net has four), so that a gap in learning can be put on the
+network or on the trainer.
 Runs are done one after another (never two at once), so their speeds compare.
 """
 
@@ -25,6 +28,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from train_speed import vin_a2c_policy
 
 from vin_doom.agents.evaluate import wilson_interval
 from vin_doom.envs.wrappers import make_training_env
@@ -99,15 +103,19 @@ def sb3_run(args: argparse.Namespace, seed: int, out: Path) -> dict:
         vec_env_cls=SubprocVecEnv,
         vec_env_kwargs={"start_method": "forkserver"},
     )
-    model = PPO("CnnPolicy", vec, seed=seed, device="cpu", verbose=0, **SB3_PPO)
+    policy = vin_a2c_policy() if args.sb3_net == "vin" else None
+    model = PPO(
+        "CnnPolicy", vec, seed=seed, device="cpu", verbose=0, policy_kwargs=policy, **SB3_PPO
+    )
     model.learn(total_timesteps=args.frames // FRAME_SKIP)
     vec.close()
     seconds = time.perf_counter() - started
-    model.save(out / f"sb3-ppo-{args.scene}-s{seed}")
+    name = f"sb3-ppo{'-vin-net' if args.sb3_net == 'vin' else ''}-{args.scene}-s{seed}"
+    model.save(out / name)
     episodes = sb3_evaluate(model, args)
-    (out / f"sb3-ppo-{args.scene}-s{seed}-eval.json").write_text(json.dumps(episodes))
+    (out / f"{name}-eval.json").write_text(json.dumps(episodes))
     return {
-        "who": "SB3 PPO",
+        "who": "SB3 PPO" if args.sb3_net == "nature" else "SB3 PPO, vin net",
         "seed": seed,
         "seconds": seconds,
         "successes": sum(e["success"] for e in episodes),
@@ -141,6 +149,9 @@ def main() -> None:
     parser.add_argument("--only", default="vin,sb3", help="which trainers: vin, sb3 or both")
     parser.add_argument("--model", default="a2c", help="vin-doom's model: a2c, ts or ats")
     parser.add_argument("--algo", default="ppo", help="vin-doom's algorithm: ppo or a2c")
+    parser.add_argument(
+        "--sb3-net", default="nature", choices=("nature", "vin"), help="SB3's network"
+    )
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--eval-seed", type=int, default=100_000)
     parser.add_argument("--out", type=Path, default=Path("runs/learning"))

@@ -75,22 +75,27 @@ def vin_rate(frames: int, warmup: float, **settings: Any) -> Rate:
     return Rate(result.game_frames, seconds, steady_marks(marks, warmup))
 
 
-def sb3_rate(frames: int, envs: int, steps: int, threads: int, warmup: float) -> Rate:
-    from stable_baselines3 import A2C
-    from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.env_util import make_vec_env
+def vin_a2c_policy() -> dict[str, Any]:
+    """SB3 ``policy_kwargs`` whose features are vin-doom's A2C trunk (extractor + 512-unit
+    layer) and whose heads are SB3's own, linear on them (``net_arch=[]``)."""
     from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
-    from stable_baselines3.common.vec_env import SubprocVecEnv
 
     class VinA2CFeatures(BaseFeaturesExtractor):
-        """vin-doom's A2C trunk (extractor + 512-unit layer) as SB3 features."""
-
         def __init__(self, observation_space, features_dim: int = 512) -> None:
             super().__init__(observation_space, features_dim)
             self.net = make_model("a2c")  # its own heads stay unused: SB3 adds its own
 
         def forward(self, observations: torch.Tensor) -> torch.Tensor:
             return self.net.hidden(self.net.features(observations))  # SB3 scaled to [0, 1]
+
+    return {"features_extractor_class": VinA2CFeatures, "net_arch": []}
+
+
+def sb3_rate(frames: int, envs: int, steps: int, threads: int, warmup: float) -> Rate:
+    from stable_baselines3 import A2C
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import SubprocVecEnv
 
     class Marks(BaseCallback):
         """(seconds, game frames) after each update, as vin's progress rows."""
@@ -117,7 +122,7 @@ def sb3_rate(frames: int, envs: int, steps: int, threads: int, warmup: float) ->
         "CnnPolicy",
         vec,
         n_steps=steps,
-        policy_kwargs={"features_extractor_class": VinA2CFeatures, "net_arch": []},
+        policy_kwargs=vin_a2c_policy(),
         seed=0,
         device="cpu",
     )
