@@ -17,13 +17,12 @@ import vin_doom
 from vin_doom.envs.env import LABEL_GOAL
 from vin_doom.envs.vector import make_vector_env
 from vin_doom.envs.wrappers import (
-    AUX_SIZE,
     GrayscaleFrame,
     PixelObservation,
     ResizeFrame,
     goal_pixels,
     make_training_env,
-    resize,
+    share_map,
     wrap_for_training,
 )
 from vin_doom.world.oracle import GeodesicOracle
@@ -262,10 +261,8 @@ def test_the_goal_s_colour_marks_the_pixels_the_labels_buffer_calls_goal(make_en
         both += int((labelled & coloured).sum())
         missed += int((labelled & ~coloured).sum())
         extra += int((coloured & ~labelled).sum())
-        maps = [
-            resize(np.where(m, 255, 0).astype(np.uint8), AUX_SIZE) for m in (labelled, coloured)
-        ]
-        worst = max(worst, int(np.abs(maps[0].astype(int) - maps[1]).max()))
+        maps = [share_map(m).astype(int) for m in (labelled, coloured)]
+        worst = max(worst, int(np.abs(maps[0] - maps[1]).max()))
         x, y, heading = obs["pose"]
         obs, _, terminated, truncated, _ = env.step(oracle.act(x, y, math.degrees(heading)))
         if terminated or truncated:

@@ -68,6 +68,12 @@ def goal_pixels(rgb: np.ndarray) -> np.ndarray:
     return red > 2 * rest + 16
 
 
+def share_map(mask: np.ndarray) -> np.ndarray:
+    """A boolean ``(H, W)`` mask -> the ``goal`` target: its share per cell of `AUX_SIZE`,
+    x 255 (uint8)."""
+    return resize(np.where(mask, 255, 0).astype(np.uint8), AUX_SIZE)
+
+
 def grayscale(rgb: np.ndarray) -> np.ndarray:
     """uint8 ``(H, W, 3)`` RGB -> ``(H, W)`` grey (gymnasium's luma weights, Pillow's C)."""
     return np.asarray(Image.fromarray(rgb).convert("L", _LUMA))
@@ -174,7 +180,8 @@ class FramesAndTargets(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
                 out[target] = encode_pointgoal(source)
                 continue
             if target == "goal":
-                source = np.where(goal_pixels(source), 255, 0).astype(np.uint8)
+                out[target] = share_map(goal_pixels(source))
+                continue
             out[target] = resize(source, AUX_SIZE)
         return out
 
