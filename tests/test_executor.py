@@ -56,7 +56,7 @@ def fake_run(spec: paper.RunSpec, config: ExperimentConfig, progress: bool = Fal
     spec.out.mkdir(parents=True, exist_ok=True)
     if spec.tutor is not None:
         assert spec.tutor.is_file(), "a run started before its tutor finished"
-    (spec.out / "checkpoint.pt").write_text("trained")
+    (spec.out / "policy.pt").write_text("trained")
     return spec.out
 
 

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
 import pytest
 
+from vin_doom.agents.checkpoint import CheckpointError
 from vin_doom.agents.config import A2CConfig
 from vin_doom.experiments.config import ExperimentConfig
 from vin_doom.experiments.paper import (
@@ -44,7 +46,7 @@ def test_transfer_plan_shares_one_cached_tutor_per_model(tmp_path: Path) -> None
     assert all(s.scene == "1bed-01" for s in specs)
     assert [s.tutor for s in specs if s.model == "a2c"] == [None, None]
     ats_tutor = tutor_spec("ats", ("2bed",), config)
-    assert {s.tutor for s in specs if s.model == "ats"} == {ats_tutor.out / "checkpoint.pt"}
+    assert {s.tutor for s in specs if s.model == "ats"} == {ats_tutor.out / "policy.pt"}
     assert ats_tutor.scene == "2bed-01" and ats_tutor.out.name == "ats-2bed-f1000"
     assert source_scene(("2bed", "3bed")) == "2bed-01,3bed-01"
 
@@ -66,7 +68,7 @@ def test_runs_share_the_training_settings_and_set_their_own(tmp_path: Path) -> N
     runs = {s.model: s.train_config(config) for s in transfer_specs("2bed:1bed", config, tmp_path)}
     assert {r.gamma for r in runs.values()} == {0.9} and {r.frames for r in runs.values()} == {1000}
     assert runs["ats"].freeze_tutor and not runs["a2c"].freeze_tutor  # a2c has no tutor
-    assert runs["a2c"].tutor is None and runs["ats"].tutor.endswith("ats-2bed-f1000/checkpoint.pt")
+    assert runs["a2c"].tutor is None and runs["ats"].tutor.endswith("ats-2bed-f1000/policy.pt")
     assert runs["ts"].out == str(tmp_path / "ts-s0") and runs["ts"].scene == "1bed-01"
 
 
@@ -157,13 +159,22 @@ def test_tiny_transfer_writes_every_output_and_reuses_runs(tmp_path: Path) -> No
     panel = summary["panels"]["2bed:1bed"]
     assert set(panel["models"]) == {"a2c", "ts", "ats"}
     assert panel["models"]["ats"]["runs"][0]["eval_episodes"] == 1
-    assert (tmp_path / "tutors" / "ats-2bed-f160" / "checkpoint.pt").is_file()
+    for name in ("checkpoint.pt", "policy.pt"):
+        assert (tmp_path / "tutors" / "ats-2bed-f160" / name).is_file()
     for model in ("a2c", "ts", "ats"):
         assert (out / f"{model}-s0" / "progress.csv").is_file()
     # A second call finds every run finished: nothing is trained again.
     stamps = {p: p.stat().st_mtime_ns for p in out.glob("*/checkpoint.pt")}
     transfer(["2bed:1bed"], config)
     assert stamps == {p: p.stat().st_mtime_ns for p in out.glob("*/checkpoint.pt")}
+    # A folder that kept its policy.pt, progress.csv and eval.json alone (as committed, or
+    # copied from another machine) is finished too: the summary is remade from it.
+    for checkpoint in [*out.glob("*/checkpoint.pt"), *tmp_path.glob("tutors/*/checkpoint.pt")]:
+        checkpoint.unlink()
+    (out / "summary.json").unlink()
+    transfer(["2bed:1bed"], config)
+    assert json.loads((out / "summary.json").read_text())["panels"] == summary["panels"]
+    assert not list(tmp_path.rglob("checkpoint.pt"))
 
 
 @pytest.mark.engine
@@ -174,6 +185,12 @@ def test_run_with_other_settings_in_the_folder_is_refused(tmp_path: Path) -> Non
     changed = tiny(tmp_path, num_steps=4)
     with pytest.raises(Exception, match="num_steps"):
         run_one(spec, changed)
+    (spec.out / "checkpoint.pt").unlink()  # the weights alone are checked the same way
+    with pytest.raises(CheckpointError, match="num_steps"):
+        run_one(spec, changed)
+    longer = dataclasses.replace(config, tutor_frames=320)
+    with pytest.raises(CheckpointError, match=r"unfinished run .* no checkpoint\.pt"):
+        run_one(dataclasses.replace(spec, frames=320), longer)
 
 
 @pytest.mark.engine

@@ -15,6 +15,10 @@ settings; its ``train`` is the `A2CConfig` every run shares):
 - Tutors are cached under ``<runs>/tutors/<model>-<source>-f<frames>/`` and reused by every
   experiment that needs the same tutor; a run folder that already holds a finished run of
   the same settings is reused, an unfinished one is resumed (`vin_doom.agents.trainer.train`).
+- A finished run leaves its weights alone in ``policy.pt`` (`save_policy`, a third of the
+  checkpoint), and a folder holding ``policy.pt``, ``progress.csv`` and ``eval.json`` counts as
+  finished without its checkpoint: an experiment's runs can be committed, and one spread over
+  machines or sessions summarised, without the optimizer state. Tutors are read from it.
 - Each run is evaluated after training on ``eval_episodes`` episodes whose starts come from
   one seed shared by all runs (paired comparison).
 
@@ -25,8 +29,9 @@ Runs go through a process pool of ``jobs`` workers, and each run starts its own
 finish before the runs that start from them, and the summary is made here from the run
 folders.
 Outputs land in the experiment folder: one folder per run (``progress.csv``,
-``checkpoint.pt``, ``eval.json``), ``curves.png`` (reward) and ``success.png`` (success
-rate), ``summary.json`` and ``summary.md`` (`vin_doom.experiments.results`).
+``checkpoint.pt``, ``policy.pt``, ``eval.json``), ``curves.png`` (reward) and
+``success.png`` (success rate), ``summary.json`` and ``summary.md``
+(`vin_doom.experiments.results`).
 """
 
 from __future__ import annotations
@@ -40,7 +45,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from vin_doom.agents.checkpoint import CHECKPOINT_NAME, load_checkpoint
+from vin_doom.agents.checkpoint import (
+    CHECKPOINT_NAME,
+    CheckpointError,
+    load_checkpoint,
+    save_policy,
+)
 from vin_doom.agents.config import TUTORED, A2CConfig
 from vin_doom.agents.evaluate import evaluate
 from vin_doom.agents.trainer import check_resumable, train
@@ -59,6 +69,8 @@ from vin_doom.plans.sets import CANONICAL_SCENES, SETS
 PAPER_PAIRS = ("2bed:1bed", "2bed:4bed", "3bed:1bed", "3bed:4bed")
 #: Seed of the evaluation episodes' starts, the same for every run.
 EVAL_SEED = 100_000
+#: A finished run's weights without the optimizer state (`save_policy`).
+POLICY_NAME = "policy.pt"
 
 
 @dataclass(frozen=True)
@@ -145,7 +157,7 @@ def transfer_specs(pair: str, config: ExperimentConfig, out: Path) -> list[RunSp
     for model in config.models:
         tutor = None
         if model in TUTORED:
-            tutor = tutor_spec(model, sources, config).out / CHECKPOINT_NAME
+            tutor = tutor_spec(model, sources, config).out / POLICY_NAME
         for seed in range(config.seeds):
             specs.append(
                 RunSpec(
@@ -168,25 +180,40 @@ def scratch_specs(set_name: str, config: ExperimentConfig, out: Path) -> list[Ru
 
 
 def run_one(spec: RunSpec, config: ExperimentConfig, progress: bool = False) -> Path:
-    """Train ``spec`` unless its folder holds that run finished; then evaluate it once."""
+    """Train ``spec`` unless its folder holds that run finished (its checkpoint, or its
+    ``policy.pt`` alone); then save its weights and evaluate it, once each."""
     train_config = spec.train_config(config)
-    checkpoint = spec.out / CHECKPOINT_NAME
-    if not checkpoint.exists():
-        train(train_config, progress=progress)
-    else:
+    checkpoint, policy = spec.out / CHECKPOINT_NAME, spec.out / POLICY_NAME
+    evaluation = spec.out / EVAL_NAME
+    if checkpoint.exists():
         data = load_checkpoint(checkpoint)
         check_resumable(data["config"], train_config, checkpoint)
         if int(data["update"]) < train_config.num_updates:
             train(train_config, resume=True, progress=progress)
-            (spec.out / EVAL_NAME).unlink(missing_ok=True)  # it evaluated an older model
-    evaluation = spec.out / EVAL_NAME
+            for older in (evaluation, policy):  # they are of an older model
+                older.unlink(missing_ok=True)
+    elif policy.exists():
+        check_finished(policy, train_config)
+    else:
+        train(train_config, progress=progress)
+    if not policy.exists():
+        save_policy(checkpoint, policy)
     if config.eval_episodes and not evaluation.exists():
-        result = evaluate(
-            checkpoint, spec.eval_scene or spec.scene, config.eval_episodes, EVAL_SEED
-        )
+        result = evaluate(policy, spec.eval_scene or spec.scene, config.eval_episodes, EVAL_SEED)
         result.pop("per_episode", None)
         write_atomic(evaluation, json.dumps(result, indent=2, default=str))
     return spec.out
+
+
+def check_finished(policy: Path, config: A2CConfig) -> None:
+    """Raise `CheckpointError` unless ``policy`` holds a finished run of ``config``."""
+    data = load_checkpoint(policy)
+    check_resumable(data["config"], config, policy)
+    if int(data["update"]) < config.num_updates:
+        raise CheckpointError(
+            f"{policy}: the weights of an unfinished run (update {data['update']} of "
+            f"{config.num_updates}) and no {CHECKPOINT_NAME} to resume it from"
+        )
 
 
 def run_all(
@@ -215,9 +242,9 @@ def run_all(
     for index, future in enumerate(concurrent.futures.as_completed(futures), 1):
         spec = futures[future]
         future.result()  # a failed run stops the experiment with its own error
-        if not (spec.out / CHECKPOINT_NAME).is_file():
+        if not (spec.out / POLICY_NAME).is_file():
             raise ExecutorError(
-                f"{spec.out}: the run finished elsewhere but its checkpoint is not here: the "
+                f"{spec.out}: the run finished elsewhere but its weights are not here: the "
                 "run folders must be on a filesystem that this machine shares"
             )
         say(f"[{index}/{len(specs)}] done: {spec.model} in {spec.scene}, seed {spec.seed}")
