@@ -61,8 +61,8 @@ def goal_pixels(rgb: np.ndarray) -> np.ndarray:
     """Where an ``(H, W, 3)`` frame shows the goal pillar (`vin_doom.envs.env.GOAL_THING`):
     the pixels whose red is more than twice their green and blue (+16). The pillar is the one
     patch of saturated red the scenarios draw (a few floor texels pass too), so the RGB frame
-    the policy already renders gives the goal target without the labels buffer, which costs
-    ~40% of the engine's speed; tests/test_env_api.py checks the two agree on real frames."""
+    the policy already renders gives the goal target without the labels buffer, whose cost
+    docs/speed.md measures; tests/test_env_api.py checks the two agree on real frames."""
     red = rgb[..., 0].astype(np.int16)
     rest = np.maximum(rgb[..., 1], rgb[..., 2]).astype(np.int16)
     return red > 2 * rest + 16
