@@ -96,6 +96,16 @@ def test_targets_leave_the_frames_as_they_are_and_map_depth_and_goal():
     assert 120 < observation["depth"].mean() < 135
 
 
+def test_colour_frames_are_the_same_with_targets_as_without():
+    plain = wrap_for_training(Buffers(), stack=2, colour=True)
+    both = wrap_for_training(Buffers(), stack=2, colour=True, targets=("goal",))
+    plain.reset(seed=1)
+    both.reset(seed=1)
+    frames, observation = plain.step(0)[0], both.step(0)[0]
+    assert frames.shape == both.observation_space["frames"].shape == (6, 84, 84)
+    assert np.array_equal(observation["frames"], frames)
+
+
 def test_the_pointgoal_target_is_distance_cosine_and_sine():
     env = wrap_for_training(Buffers(), stack=2, targets=("pointgoal", "goal"))
     observation, _ = env.reset(seed=0)

@@ -20,7 +20,9 @@ from vin_doom.envs.wrappers import (
     GrayscaleFrame,
     PixelObservation,
     ResizeFrame,
+    StackedColour,
     goal_pixels,
+    grayscale,
     make_training_env,
     share_map,
     wrap_for_training,
@@ -339,6 +341,36 @@ def test_resize_frame():
         ResizeFrame(ImageEnv(), (0, 84))
 
 
+class RandomDictEnv(ImageEnv):
+    observation_space = gym.spaces.Dict({"rgb": ImageEnv.observation_space})
+
+    def _image(self):
+        shape = ImageEnv.observation_space.shape
+        return {"rgb": self.np_random.integers(0, 256, shape, np.uint8)}
+
+
+def test_colour_frames_stack_each_frame_s_red_green_and_blue_in_turn():
+    size = ImageEnv.observation_space.shape[:2]  # no resize: the frames are the images
+    env = wrap_for_training(RandomDictEnv(), size=size, stack=3, colour=True)
+    grey = wrap_for_training(RandomDictEnv(), size=size, stack=3)
+    images = ImageEnv()
+    images.reset(seed=2)
+    seen = [images.step(0)[0] for _ in range(3)]  # what the env draws after its reset image
+    env.reset(seed=2)
+    grey.reset(seed=2)
+    for _ in range(3):
+        obs = env.step(0)[0]
+        grey_obs = grey.step(0)[0]
+    assert env.observation_space.shape == obs.shape == (9, *size)
+    assert env.observation_space.contains(obs) and obs.flags.c_contiguous
+    for i, image in enumerate(seen):
+        for c in range(3):
+            assert np.array_equal(obs[3 * i + c], image[..., c])
+        assert np.array_equal(grey_obs[i], grayscale(image))  # the grey path is unchanged
+    with pytest.raises(ValueError, match="stacked"):
+        StackedColour(RandomDictEnv())
+
+
 class FlatDictEnv(ImageEnv):
     observation_space = gym.spaces.Dict({"rgb": ImageEnv.observation_space})
 
@@ -362,6 +394,24 @@ def test_training_env(in_tmp_cwd):
         assert obs.std() > 0
     finally:
         env.close()
+
+    grey = make_training_env("1bed")
+    colour = make_training_env("1bed", colour=True, targets=("goal",))
+    try:
+        frames = grey.reset(seed=3)[0]
+        observation = colour.reset(seed=3)[0]
+        for _ in range(2):
+            frames = grey.step(TURN_LEFT)[0]
+            observation = colour.step(TURN_LEFT)[0]
+        assert observation["frames"].shape == (12, 84, 84)
+        assert colour.observation_space["frames"].shape == (12, 84, 84)
+        # The same view: the latest RGB frame's grey (after the resize, not before) is the
+        # grey env's latest frame within rounding.
+        latest = np.moveaxis(observation["frames"][-3:], 0, -1)
+        assert np.abs(grayscale(latest).astype(int) - frames[-1]).max() <= 3
+    finally:
+        grey.close()
+        colour.close()
 
     env = make_training_env("2bed", size=(60, 80), stack=2)
     try:

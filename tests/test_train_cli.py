@@ -61,6 +61,24 @@ def test_train_then_eval_ats_on_1bed(tmp_path):
     assert sorted(p.name for p in cwd.iterdir()) == []
 
 
+@pytest.mark.engine
+def test_train_and_eval_in_colour(tmp_path):
+    run = tmp_path / "run"
+    result = vin(
+        "train", "--model", "a2c", "--scene", "1bed", "--frames", "160", "--envs", "1",
+        "--steps", "5", "--colour", "--out", str(run), cwd=tmp_path,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    data = torch.load(run / "checkpoint.pt", weights_only=True)
+    assert data["config"]["colour"] is True
+    assert data["model_state"]["extractor.net.0.weight"].shape[1] == 12  # 4 frames x RGB
+    checkpoint = str(run / "checkpoint.pt")
+    result = vin("eval", "--checkpoint", checkpoint, "--episodes", "1", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    result = vin("train", "--model", "a2c", "--out", str(run), "--resume", cwd=tmp_path)
+    assert result.returncode == 1 and "colour=True, not False" in result.stderr
+
+
 def test_train_refuses_a_tutor_for_a2c(tmp_path):
     result = vin("train", "--model", "a2c", "--freeze-tutor", "--out", str(tmp_path), cwd=tmp_path)
     assert result.returncode == 1

@@ -31,7 +31,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from vin_doom.agents.config import AUX_WEIGHTS, TUTORED
+from vin_doom.agents.config import AUX_WEIGHTS, TUTORED, observation_channels
 from vin_doom.agents.models import (
     ActorCritic,
     make_model,
@@ -222,8 +222,9 @@ def build_model(config: Mapping[str, Any], device: torch.device | str = "cpu") -
     tutors all make their model here."""
     check_config_limits(config)
     size = int(config["frame_size"])
-    name, stack = str(config["model"]), int(config["stack"])
-    model = make_model(name, in_channels=stack, frame_size=(size, size))
+    name = str(config["model"])
+    channels = observation_channels(int(config["stack"]), bool(config.get("colour", False)))
+    model = make_model(name, in_channels=channels, frame_size=(size, size))
     model.precision = resolve_precision(str(config.get("precision", "fp32")), device)
     targets = [t for t, name in AUX_WEIGHTS.items() if float(config.get(name, 0.0)) > 0]
     model.add_aux_heads({target: AUX_SHAPES[target] for target in targets})

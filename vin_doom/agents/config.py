@@ -76,6 +76,11 @@ PPO_FIELDS = (
 )
 
 
+def observation_channels(stack: int, colour: bool) -> int:
+    """Channels of one observation: ``stack`` frames of one (grey) or three (RGB) each."""
+    return stack * (3 if colour else 1)
+
+
 def choices(names: tuple[str, ...]) -> str:
     """``("a", "b", "c")`` -> ``"a, b or c"`` (for error messages)."""
     return f"{', '.join(names[:-1])} or {names[-1]}" if len(names) > 1 else "".join(names)
@@ -203,8 +208,13 @@ class A2CConfig:
         "Reward preset: paper (+10 on arrival) or vizdoomaze (+1, the release with obstacles); "
         "both -0.0001 per tic and -0.01 per obstacle hit.",
     )
-    frame_size: int = _help(84, "Height and width of the grayscale frames.")
+    frame_size: int = _help(84, "Height and width of the frames the policy sees.")
     stack: int = _help(4, "Frames stacked into one observation.")
+    colour: bool = _help(
+        False,
+        "See RGB frames (3 channels each) instead of the paper's grey ones: the red goal "
+        "pillar stands out by its colour.",
+    )
     seed: int = _help(0, "Seed of the model init, the env resets and the action sampling.")
     torch_threads: int = _help(
         1,

@@ -341,8 +341,9 @@ def _training_env(config: dict[str, Any], scene: str, **env_kwargs: Any) -> gym.
 
     size, stack, skip = int(config["frame_size"]), int(config["stack"]), int(config["frame_skip"])
     task = {"obstacles": int(config.get("obstacles", 0)), "rewards": config.get("rewards", "paper")}
+    colour = bool(config.get("colour", False))
     return make_training_env(
-        scene, size=(size, size), stack=stack, frame_skip=skip, **task, **env_kwargs
+        scene, size=(size, size), stack=stack, colour=colour, frame_skip=skip, **task, **env_kwargs
     )
 
 

@@ -69,7 +69,7 @@ from vin_doom.agents.checkpoint import (
     set_rng_state,
     tutor_state,
 )
-from vin_doom.agents.config import PPO_FIELDS, A2CConfig
+from vin_doom.agents.config import PPO_FIELDS, A2CConfig, observation_channels
 from vin_doom.agents.curriculum import Curriculum
 from vin_doom.agents.distributed import DistributedError, World
 from vin_doom.agents.learner import Learner, Losses, make_learner
@@ -105,6 +105,7 @@ FAULT_WINDOW = 600.0
 RESUMABLE_CHANGES = ("frames", "out", "log_every", "torch_threads", "device")
 #: What a checkpoint written before a field existed was trained with.
 VALUES_BEFORE_THE_FIELD = {
+    "colour": False,
     "overlap": False,
     "precision": "fp32",
     "normalize_advantages": False,
@@ -168,6 +169,12 @@ class TrainResult:
     last_row: dict[str, float] = field(default_factory=dict)
 
 
+def observation_shape(config: A2CConfig) -> tuple[int, int, int]:
+    """``(channels, height, width)`` of the frames the envs of ``config`` return."""
+    channels = observation_channels(config.stack, config.colour)
+    return channels, config.frame_size, config.frame_size
+
+
 def make_training_envs(config: A2CConfig) -> VectorEnv:
     """The default envs: `vin_doom.envs.vector.make_vector_env` of training envs on the scene."""
     from vin_doom.envs.vector import make_vector_env
@@ -178,6 +185,7 @@ def make_training_envs(config: A2CConfig) -> VectorEnv:
         seed=config.seed,
         size=(config.frame_size, config.frame_size),
         stack=config.stack,
+        colour=config.colour,
         frame_skip=config.frame_skip,
         shaping=config.shaping,
         targets=tuple(config.aux_weights),
@@ -230,7 +238,7 @@ def _train(run: TrainingRun, envs: VectorEnv, *, resume: bool, bar: bool) -> Tra
     or a `TrainingFault`, a checkpoint first (`TrainingRun.stop`). A distributed run notes
     those signals until it has stopped and cleaned up (`distributed.stop_requests`)."""
     config, world = run.config, run.world
-    n, obs_shape = envs.num_envs, (config.stack, config.frame_size, config.frame_size)
+    n, obs_shape = envs.num_envs, observation_shape(config)
     target_shapes = dict(run.model.aux_shapes)  # a head per weighted auxiliary target
     cpu_precision = resolve_precision(config.precision)  # of an actor copied off a GPU
     learner = make_learner(run.model, run.learn, config.overlap, cpu_precision)
@@ -264,7 +272,7 @@ def _updates(
     and the learner's update. In a distributed run the ranks share their statistics and
     stop requests after each rollout (`TrainingRun.share`)."""
     config, world = run.config, run.world
-    n, obs_shape = envs.num_envs, (config.stack, config.frame_size, config.frame_size)
+    n, obs_shape = envs.num_envs, observation_shape(config)
     # Two rollout buffers: with overlap the learner reads one while the envs fill the other.
     target_shapes = dict(run.model.aux_shapes)
     rollouts = [Rollout.empty(config.num_steps, n, obs_shape, target_shapes) for _ in range(2)]

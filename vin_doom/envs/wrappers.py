@@ -151,13 +151,21 @@ class ResizeFrame(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
 
 class FramesAndTargets(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     """`VinEnv`'s Dict -> ``{"frames": (H, W) grey, <target>: uint8 array, ...}``: the
-    frame as `GrayscaleFrame` and `ResizeFrame` make it, and each of ``targets``
+    frame as `GrayscaleFrame` and `ResizeFrame` make it (``colour``: ``(H, W, 3)`` RGB, as
+    `ResizeFrame` alone makes it), and each of ``targets``
     (`AUX_TARGETS`, shaped as `AUX_SHAPES`): depth; goal share x 255; `encode_pointgoal`."""
 
     def __init__(
-        self, env: gym.Env, size: tuple[int, int], targets: tuple[str, ...], key: str = "rgb"
+        self,
+        env: gym.Env,
+        size: tuple[int, int],
+        targets: tuple[str, ...],
+        key: str = "rgb",
+        colour: bool = False,
     ) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self, size=size, targets=targets, key=key)
+        gym.utils.RecordConstructorArgs.__init__(
+            self, size=size, targets=targets, key=key, colour=colour
+        )
         gym.ObservationWrapper.__init__(self, env)
         unknown = sorted(set(targets) - set(AUX_TARGETS))
         if unknown:
@@ -167,13 +175,16 @@ class FramesAndTargets(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         if not isinstance(space, spaces.Dict) or not set(needed) <= set(space.spaces):
             raise ValueError(f"FramesAndTargets needs a Dict observing {needed}, got {space}")
         self.size, self.targets, self.key = tuple(size), tuple(targets), key
+        self.colour = bool(colour)
         maps = {t: spaces.Box(0, 255, AUX_SHAPES[t], np.uint8) for t in targets}
+        frame = self.size + ((3,) if self.colour else ())
         self.observation_space = spaces.Dict(
-            {"frames": spaces.Box(0, 255, self.size, np.uint8), **maps}
+            {"frames": spaces.Box(0, 255, frame, np.uint8), **maps}
         )
 
     def observation(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        out = {"frames": resize(grayscale(observation[self.key]), self.size)}
+        rgb = observation[self.key]
+        out = {"frames": resize(rgb if self.colour else grayscale(rgb), self.size)}
         for target in self.targets:
             source = observation[AUX_SOURCES[target]]
             if target == "pointgoal":
@@ -219,6 +230,37 @@ class LatestTargets(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         return {key: v if key == "frames" else v[-1] for key, v in observation.items()}
 
 
+class StackedColour(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
+    """After a frame stack of RGB frames: ``(stack, H, W, 3)`` -> ``(stack * 3, H, W)``,
+    the channels-first layout the networks read (each frame's red, green and blue in turn);
+    in a Dict, its ``"frames"``."""
+
+    def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.ObservationWrapper.__init__(self, env)
+        space = env.observation_space
+        frames = space.spaces.get("frames") if isinstance(space, spaces.Dict) else space
+        if not (isinstance(frames, spaces.Box) and len(frames.shape) == 4 and frames.shape[3] == 3):
+            raise ValueError(f"StackedColour needs stacked (stack, H, W, 3) frames, got {frames}")
+        stack, height, width, _ = frames.shape
+        merged = spaces.Box(0, 255, (stack * 3, height, width), np.uint8)
+        self.observation_space = (
+            spaces.Dict({**space.spaces, "frames": merged})
+            if isinstance(space, spaces.Dict)
+            else merged
+        )
+
+    @staticmethod
+    def merge(frames: np.ndarray) -> np.ndarray:
+        stack, height, width, _ = frames.shape
+        return np.ascontiguousarray(np.moveaxis(frames, 3, 1)).reshape(stack * 3, height, width)
+
+    def observation(self, observation: Any) -> Any:
+        if isinstance(observation, dict):
+            return {**observation, "frames": self.merge(observation["frames"])}
+        return self.merge(observation)
+
+
 def wrap_for_training(
     env: gym.Env,
     *,
@@ -226,8 +268,10 @@ def wrap_for_training(
     stack: int = TRAINING_STACK,
     key: str = "rgb",
     targets: tuple[str, ...] = (),
+    colour: bool = False,
 ) -> gym.Env:
-    """Dict env -> ``(stack, height, width)`` uint8 grayscale frames + episode statistics.
+    """Dict env -> ``(stack, height, width)`` uint8 grayscale frames + episode statistics;
+    ``colour``: ``(stack * 3, height, width)`` RGB ones (`StackedColour`).
 
     Works on a `VinEnv` or on ``gymnasium.make("vin_doom/VIN-...")``; the env must
     observe ``key`` (an RGB image). ``info["episode"]`` (return ``r``, length ``l``,
@@ -238,13 +282,14 @@ def wrap_for_training(
     if stack < 1:
         raise ValueError("stack must be >= 1")
     if targets:
-        env = FramesAndTargets(env, size, targets, key)
+        env = FramesAndTargets(env, size, targets, key, colour)
         env = LatestTargets(FrameStackObservation(env, stack))
-        return RecordEpisodeStatistics(env)
-    env = PixelObservation(env, key)
-    env = GrayscaleFrame(env)
-    env = ResizeFrame(env, size)
-    env = FrameStackObservation(env, stack)
+    else:
+        env = PixelObservation(env, key)
+        env = ResizeFrame(env if colour else GrayscaleFrame(env), size)
+        env = FrameStackObservation(env, stack)
+    if colour:
+        env = StackedColour(env)
     return RecordEpisodeStatistics(env)
 
 
@@ -255,6 +300,7 @@ def make_training_env(
     stack: int = TRAINING_STACK,
     frame_skip: int = 4,
     targets: tuple[str, ...] = (),
+    colour: bool = False,
     **env_kwargs: Any,
 ) -> gym.Env:
     """A `VinEnv` on ``scene`` that observes only RGB (and the buffers of the auxiliary
@@ -271,4 +317,4 @@ def make_training_env(
         raise TypeError("make_training_env observes only 'rgb'; use VinEnv for other keys")
     sources = tuple(dict.fromkeys(AUX_SOURCES[t] for t in targets if t in AUX_SOURCES))
     env = make_scene_env(scene, frame_skip=frame_skip, observations=("rgb", *sources), **env_kwargs)
-    return wrap_for_training(env, size=size, stack=stack, targets=targets)
+    return wrap_for_training(env, size=size, stack=stack, targets=targets, colour=colour)
