@@ -43,6 +43,7 @@ TUNED = (
     "clip_coef",
     "clip_vloss",
     "target_kl",
+    "decoupled",
 )
 TUNED_COUNTS = (
     "update_epochs",

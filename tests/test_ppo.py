@@ -25,7 +25,7 @@ from vin_doom.agents.a2c import n_step_returns
 from vin_doom.agents.checkpoint import CHECKPOINT_NAME, CheckpointError, load_checkpoint
 from vin_doom.agents.config import ALGO_DEFAULTS, PPO_FIELDS, A2CConfig
 from vin_doom.agents.learner import value_error
-from vin_doom.agents.ppo import epoch_orders, estimate, gae, minibatches
+from vin_doom.agents.ppo import _step, epoch_orders, estimate, gae, minibatches
 from vin_doom.agents.progress import CSV_FIELDS, PPO_COLUMNS, prepare_progress_csv
 from vin_doom.agents.rollout import Rollout
 from vin_doom.agents.trainer import train
@@ -129,6 +129,7 @@ LOOPS = {
     "synchronous": {"overlap": False},
     "reward-norm": {"overlap": True, "reward_norm": True},
     "curriculum": {"overlap": True, "curriculum": True, "curriculum_start": 0.2},
+    "decoupled": {"overlap": True, "decoupled": True},
 }
 
 
@@ -269,6 +270,52 @@ def test_value_huber_changes_only_the_updates_it_reaches(tmp_path, algo):
     assert not same_parameters(squared, trained("near", 0.01))
     with pytest.raises(ValueError, match="value_huber"):
         A2CConfig(value_huber=0.0).check()
+
+
+def test_decoupled_changes_only_the_updates_of_a_lagging_policy(tmp_path):
+    # Synchronous, the proximal policy is the acting one: decoupled is a no-op, bit for bit.
+    # Overlapped, from the second update on it is not, and the updates differ.
+    def trained(name, **overrides):
+        return run(ppo(tmp_path, name, frames=3 * 10, anneal_lr=False, **overrides)).model
+
+    assert same_parameters(
+        trained("sync", overlap=False), trained("sync-decoupled", overlap=False, decoupled=True)
+    )
+    assert not same_parameters(
+        trained("lag", overlap=True), trained("lag-decoupled", overlap=True, decoupled=True)
+    )
+
+
+def test_decoupled_surrogate_by_hand(tmp_path):
+    # The ratio is taken against the proximal policy and the clipped surrogate weighted by
+    # proximal / acting probability: with the acting log-probabilities 1 below the model's
+    # own and the proximal ones equal to them, every ratio is 1 and every weight e.
+    model = run(ppo(tmp_path, "m", frames=10)).model
+    rollout = hand_rollout_of(model)
+    log_prob = model.evaluate_actions(rollout["obs"], rollout["actions"])[1].detach()
+    cfg = ppo(tmp_path, "x", normalize_advantages=False, ent_coef=0.0, vf_coef=0.0)
+    optimizer = torch.optim.SGD(model.parameters(), lr=0.0)
+    params = list(model.parameters())
+    lagged = {**rollout, "log_probs": log_prob - 1.0, "proximal": log_prob}
+    stats = _step(model, optimizer, params, lagged, {}, cfg)
+    expected = -(math.e * rollout["advantages"]).mean()
+    assert stats["policy_loss"] == pytest.approx(expected.item(), rel=1e-5)
+    assert stats["approx_kl"] == pytest.approx(0.0, abs=1e-6) and stats["clipfrac"] == 0.0
+    plain = _step(model, optimizer, params, {**rollout, "log_probs": log_prob}, {}, cfg)
+    assert plain["policy_loss"] == pytest.approx(-rollout["advantages"].mean().item(), rel=1e-5)
+
+
+def hand_rollout_of(model) -> dict[str, torch.Tensor]:
+    """Six random corridor observations, actions, advantages and returns for ``model``."""
+    generator = torch.Generator().manual_seed(0)
+    obs = torch.randint(0, 256, (6, *model.obs_shape), generator=generator, dtype=torch.uint8)
+    return {
+        "obs": obs,
+        "actions": torch.randint(0, model.num_actions, (6,), generator=generator),
+        "advantages": torch.randn(6, generator=generator),
+        "returns": torch.randn(6, generator=generator),
+        "values": torch.zeros(6),
+    }
 
 
 def test_target_kl_stops_an_update_s_epochs(tmp_path):

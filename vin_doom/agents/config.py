@@ -73,6 +73,7 @@ PPO_FIELDS = (
     "num_minibatches",
     "clip_vloss",
     "target_kl",
+    "decoupled",
 )
 
 
@@ -178,6 +179,13 @@ class A2CConfig:
     clip_vloss: bool = _help(True, "PPO: clip the value loss around the rollout's values.")
     target_kl: float | None = _help(
         None, "PPO: end an update's passes once the approximate KL exceeds this (default off)."
+    )
+    decoupled: bool = _help(
+        False,
+        "PPO with overlap: clip the ratio against the policy the update starts from, each "
+        "sample weighted by that policy's probability of its action over the acting policy's "
+        "(decoupled PPO, Hilton et al. 2021); off: clip against the acting policy, a whole "
+        "update behind.",
     )
     aux_depth: float | None = _per_algo(
         "aux_depth",

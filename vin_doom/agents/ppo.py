@@ -10,9 +10,13 @@ gets advantage 0; no advantage flows across an episode's end; a truncated step b
 from the value of the final observation, a terminated one from zero.
 
 Overlap (`vin_doom.agents.learner.ThreadedLearner`): the rollout comes from a policy one
-update behind the learner's. The probability ratio is taken against the log-probabilities of
-the policy that acted, so the clip bounds the step away from that policy, as PPO's objective
-asks; the first minibatch's ratio is then not 1.
+update behind the learner's. By default the probability ratio is taken against the
+log-probabilities of the policy that acted, so the clip bounds the step away from that policy;
+the first minibatch's ratio is then not 1, and a share of the samples starts clipped.
+``decoupled`` (Hilton et al. 2021, "Batch size-invariance for policy optimization") takes the
+ratio against the *proximal* policy, the learner's weights as the update starts, and weights
+each sample by the proximal over the acting policy's probability of its action: the clip
+bounds this update's step, and the weight corrects for the lag.
 """
 
 from __future__ import annotations
@@ -120,6 +124,8 @@ def learn(
         name: getattr(rollout, name).flatten(0, 1)
         for name in ("obs", "actions", "log_probs", "values", "advantages", "returns")
     }
+    if config.decoupled and config.overlap:
+        batch["proximal"] = proximal_log_probs(model, batch, config.num_minibatches)
     targets = {name: target.flatten(0, 1) for name, target in rollout.targets.items()}
     stats: list[dict[str, float]] = []
     together = distributed.active()  # every rank takes each step: the same number of them
@@ -142,6 +148,21 @@ def learn(
     return {name: float(np.mean([s[name] for s in stats])) for name in stats[0]}
 
 
+def proximal_log_probs(
+    model: ActorCritic, batch: dict[str, torch.Tensor], chunks: int
+) -> torch.Tensor:
+    """The log-probability of each step's action under ``model`` as it is now (no grad), in
+    ``chunks`` pieces, as the minibatches bound the memory of a forward pass."""
+    with torch.no_grad():
+        pieces = [
+            model.evaluate_actions(obs, actions)[1]
+            for obs, actions in zip(
+                batch["obs"].tensor_split(chunks), batch["actions"].tensor_split(chunks)
+            )
+        ]
+    return torch.cat(pieces)
+
+
 def _step(
     model: ActorCritic,
     optimizer: torch.optim.Optimizer,
@@ -155,7 +176,8 @@ def _step(
     _, log_prob, entropy, new_value, predictions = model.evaluate_actions(
         minibatch["obs"], minibatch["actions"]
     )
-    log_ratio = log_prob - minibatch["log_probs"]
+    proximal = minibatch.get("proximal")
+    log_ratio = log_prob - (minibatch["log_probs"] if proximal is None else proximal)
     ratio = log_ratio.exp()
     advantages = minibatch["advantages"]
     if config.normalize_advantages and distributed.active():  # over every rank's share
@@ -165,9 +187,10 @@ def _step(
         # Population std: defined for a minibatch of one (rollouts in tests are tiny).
         advantages = (advantages - advantages.mean()) / (advantages.std(correction=0) + 1e-8)
     clip = config.clip_coef
-    policy_loss = torch.max(
-        -advantages * ratio, -advantages * ratio.clamp(1 - clip, 1 + clip)
-    ).mean()
+    surrogate = torch.max(-advantages * ratio, -advantages * ratio.clamp(1 - clip, 1 + clip))
+    if proximal is not None:  # the lag's correction: proximal over acting probability
+        surrogate = surrogate * (proximal - minibatch["log_probs"]).exp()
+    policy_loss = surrogate.mean()
     new_value, returns, old_value = new_value.flatten(), minibatch["returns"], minibatch["values"]
     value_loss = value_error(new_value - returns, config.value_huber)
     if config.clip_vloss:
