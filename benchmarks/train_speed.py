@@ -20,8 +20,8 @@ strictly synchronous float32 A2C that SB3 computes. The ceiling uses vin-doom's 
 env; SB3 uses its own SubprocVecEnv. Each setup runs ``--repeats`` times, in a rotating
 order so that a slow spell of the machine does not hit one setup only; medians are printed,
 and the ratio's range over the repeats (each repeat's runs side by side). `vin train`'s
-PPO (its defaults: 8 envs x 128 steps, the auxiliary losses; and without them) is timed
-in the same rotation and printed beside, not divided by SB3's A2C.
+PPO (its defaults: 8 envs x 128 steps, the auxiliary losses; without them; synchronous;
+decoupled) is timed in the same rotation and printed beside, not divided by SB3's A2C.
 """
 
 from __future__ import annotations
@@ -185,6 +185,10 @@ def main() -> None:
         "vin train --algo ppo, no auxiliary losses": lambda: vin_rate(
             frames, warmup, **ppo, aux_depth=0.0, aux_goal=0.0
         ),
+        # What PPO's synchronous loop costs (1bed learns better without the lag), and what
+        # the decoupled ratio's extra forward pass costs with it.
+        "vin train --algo ppo --no-overlap": lambda: vin_rate(frames, warmup, **ppo, overlap=False),
+        "vin train --algo ppo --decoupled": lambda: vin_rate(frames, warmup, **ppo, decoupled=True),
     }
     names = list(setups)
     rates: dict[str, list[Rate]] = {name: [] for name in names}
