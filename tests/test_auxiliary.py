@@ -203,7 +203,9 @@ def test_the_depth_head_learns_and_the_agent_still_does(tmp_path, algo):
     result = train(cfg, make_envs=depth_corridors, progress=False)
     rows = csv.DictReader((tmp_path / algo / "progress.csv").open())
     losses = [float(r["depth_loss"]) for r in rows]
-    assert losses[-1] < losses[0] / 5, losses
+    # Against the first rows' mean, not the first row's: one row is a few minibatches, and
+    # where the CPU computes in fp32 rather than bf16 the curve's first rows differ.
+    assert losses[-1] < np.mean(losses[:3]) / 5, losses
     # The checkpoint builds its head back; the policy plays the corridor without targets.
     data = load_checkpoint(result.checkpoint)
     assert list(model_from_checkpoint(data).aux_heads) == ["depth"]

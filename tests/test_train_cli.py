@@ -75,7 +75,10 @@ def test_train_and_eval_in_colour(tmp_path):
     checkpoint = str(run / "checkpoint.pt")
     result = vin("eval", "--checkpoint", checkpoint, "--episodes", "1", cwd=tmp_path)
     assert result.returncode == 0, result.stderr
-    result = vin("train", "--model", "a2c", "--out", str(run), "--resume", cwd=tmp_path)
+    result = vin(
+        "train", "--model", "a2c", "--scene", "1bed", "--frames", "160", "--envs", "1",
+        "--steps", "5", "--out", str(run), "--resume", cwd=tmp_path,
+    )  # fmt: skip
     assert result.returncode == 1 and "colour=True, not False" in result.stderr
 
 
