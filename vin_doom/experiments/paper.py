@@ -185,15 +185,19 @@ def run_one(spec: RunSpec, config: ExperimentConfig, progress: bool = False) -> 
     train_config = spec.train_config(config)
     checkpoint, policy = spec.out / CHECKPOINT_NAME, spec.out / POLICY_NAME
     evaluation = spec.out / EVAL_NAME
+    updates = train_config.num_updates
     if checkpoint.exists():
-        data = load_checkpoint(checkpoint)
-        check_resumable(data["config"], train_config, checkpoint)
-        if int(data["update"]) < train_config.num_updates:
+        if updates_done(checkpoint, train_config) < updates:
             train(train_config, resume=True, progress=progress)
             for older in (evaluation, policy):  # they are of an older model
                 older.unlink(missing_ok=True)
     elif policy.exists():
-        check_finished(policy, train_config)
+        done = updates_done(policy, train_config)
+        if done < updates:
+            raise CheckpointError(
+                f"{policy}: the weights of an unfinished run (update {done} of {updates}) and "
+                f"no {CHECKPOINT_NAME} to resume it from"
+            )
     else:
         train(train_config, progress=progress)
     if not policy.exists():
@@ -205,15 +209,12 @@ def run_one(spec: RunSpec, config: ExperimentConfig, progress: bool = False) -> 
     return spec.out
 
 
-def check_finished(policy: Path, config: A2CConfig) -> None:
-    """Raise `CheckpointError` unless ``policy`` holds a finished run of ``config``."""
-    data = load_checkpoint(policy)
-    check_resumable(data["config"], config, policy)
-    if int(data["update"]) < config.num_updates:
-        raise CheckpointError(
-            f"{policy}: the weights of an unfinished run (update {data['update']} of "
-            f"{config.num_updates}) and no {CHECKPOINT_NAME} to resume it from"
-        )
+def updates_done(path: Path, config: A2CConfig) -> int:
+    """The updates the checkpoint or policy at ``path`` has done; `CheckpointError` unless it
+    was trained with ``config``'s settings."""
+    data = load_checkpoint(path)
+    check_resumable(data["config"], config, path)
+    return int(data["update"])
 
 
 def run_all(
