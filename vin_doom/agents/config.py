@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -80,6 +81,21 @@ PPO_FIELDS = (
 def observation_channels(stack: int, colour: bool) -> int:
     """Channels of one observation: ``stack`` frames of one (grey) or three (RGB) each."""
     return stack * (3 if colour else 1)
+
+
+def env_settings(config: Mapping[str, Any]) -> dict[str, Any]:
+    """What a run's envs are made with (`make_training_env`'s preprocessing and task), from
+    its config as a checkpoint stores it: training and `vin eval` both read them here. A
+    config from before a field existed reads that field's value of the time."""
+    size = int(config["frame_size"])
+    return {
+        "size": (size, size),
+        "stack": int(config["stack"]),
+        "colour": bool(config.get("colour", False)),
+        "frame_skip": int(config["frame_skip"]),
+        "obstacles": int(config.get("obstacles", 0)),
+        "rewards": config.get("rewards", "paper"),
+    }
 
 
 def choices(names: tuple[str, ...]) -> str:

@@ -337,14 +337,10 @@ def _training_env(config: dict[str, Any], scene: str, **env_kwargs: Any) -> gym.
     """The env of both paths: the checkpoint's preprocessing and task (obstacles, reward
     preset) on ``scene``; ``env_kwargs`` go to `make_training_env` too (tests shorten the
     episodes)."""
+    from vin_doom.agents.config import env_settings
     from vin_doom.envs.wrappers import make_training_env
 
-    size, stack, skip = int(config["frame_size"]), int(config["stack"]), int(config["frame_skip"])
-    task = {"obstacles": int(config.get("obstacles", 0)), "rewards": config.get("rewards", "paper")}
-    colour = bool(config.get("colour", False))
-    return make_training_env(
-        scene, size=(size, size), stack=stack, colour=colour, frame_skip=skip, **task, **env_kwargs
-    )
+    return make_training_env(scene, **env_settings(config), **env_kwargs)
 
 
 def _vector_envs(plan: _Plan, config: dict[str, Any], scene: str, num_envs: int) -> VectorEnv:

@@ -69,7 +69,7 @@ from vin_doom.agents.checkpoint import (
     set_rng_state,
     tutor_state,
 )
-from vin_doom.agents.config import PPO_FIELDS, A2CConfig, observation_channels
+from vin_doom.agents.config import PPO_FIELDS, A2CConfig, env_settings, observation_channels
 from vin_doom.agents.curriculum import Curriculum
 from vin_doom.agents.distributed import DistributedError, World
 from vin_doom.agents.learner import Learner, Losses, make_learner
@@ -183,15 +183,10 @@ def make_training_envs(config: A2CConfig) -> VectorEnv:
         config.scene,
         config.num_envs,
         seed=config.seed,
-        size=(config.frame_size, config.frame_size),
-        stack=config.stack,
-        colour=config.colour,
-        frame_skip=config.frame_skip,
         shaping=config.shaping,
         targets=tuple(config.aux_weights),
-        obstacles=config.obstacles,
-        rewards=config.rewards,
         restart_workers=True,
+        **env_settings(config.as_dict()),
     )
 
 
