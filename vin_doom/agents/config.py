@@ -49,6 +49,7 @@ ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
         "aux_depth": 0.0,
         "aux_goal": 0.0,
         "aux_pointgoal": 0.0,
+        "overlap": True,
     },
     "ppo": {
         "num_envs": 8,
@@ -62,6 +63,7 @@ ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
         "aux_depth": 1.0,
         "aux_goal": 1.0,
         "aux_pointgoal": 0.0,
+        "overlap": True,
     },
 }
 #: Auxiliary target (`vin_doom.envs.wrappers.AUX_TARGETS`) -> the field holding its weight.
@@ -264,10 +266,10 @@ class A2CConfig:
         "Where the updates run: cuda, cpu, or auto (cuda when torch sees a GPU). The envs and "
         "the acting policy stay on the CPU; each update's rollout moves to the device.",
     )
-    overlap: bool = _help(
-        True,
+    overlap: bool | None = _per_algo(
+        "overlap",
         "Train on each rollout in a background thread while the envs collect the next one "
-        "(the policy that acts lags one update behind, as in A3C); False: strictly synchronous.",
+        "(the policy that acts lags one update behind, as in A3C); off: strictly synchronous.",
     )
 
     @classmethod
