@@ -159,6 +159,7 @@ def main() -> None:
     parser.add_argument(
         "--warmup", type=float, default=0.1, help="share of the frames left out of the steady rate"
     )
+    parser.add_argument("--only", help="time only the setups whose name holds this")
     args = parser.parse_args()
     preload_worker_modules()  # as `vin train` does
     print(
@@ -189,14 +190,21 @@ def main() -> None:
         # the decoupled ratio's extra forward pass costs with it.
         "vin train --algo ppo --no-overlap": lambda: vin_rate(frames, warmup, **ppo, overlap=False),
         "vin train --algo ppo --decoupled": lambda: vin_rate(frames, warmup, **ppo, decoupled=True),
+        # The synchronous update may use the cores its waiting env workers leave idle.
+        "vin train --algo ppo --no-overlap --update-threads 2": lambda: vin_rate(
+            frames, warmup, **ppo, overlap=False, update_threads=2
+        ),
     }
+    all_names = list(setups)  # the ratios below name setups by their place here
+    if args.only:
+        setups = {name: run for name, run in setups.items() if args.only in name}
     names = list(setups)
     rates: dict[str, list[Rate]] = {name: [] for name in names}
     for repeat in range(args.repeats):
         for name in names[repeat % len(names) :] + names[: repeat % len(names)]:
             rates[name].append(setups[name]())
             torch.set_num_threads(threads)
-    ours, strict, sb3 = names[1], names[2], names[3:5]
+    ours, strict, sb3 = all_names[1], all_names[2], all_names[3:5]
     for kind in ("steady", "total"):
         fps = {name: [getattr(r, kind) for r in rates[name]] for name in names}
         title = "steady state" if kind == "steady" else "whole run, start-up included"
@@ -204,14 +212,16 @@ def main() -> None:
         for name in names:
             runs = " ".join(f"{f:.0f}" for f in fps[name])
             print(f"  {name:34s} {np.median(fps[name]):7.0f}  ({runs})")
-        for mine in (ours, strict):
-            for theirs in sb3:
+        for mine in (name for name in (ours, strict) if name in fps):
+            for theirs in (name for name in sb3 if name in fps):
                 ratios = np.divide(fps[mine], fps[theirs])
                 print(
                     f"  {mine} / {theirs}: {np.median(fps[mine]) / np.median(fps[theirs]):.2f}x "
                     f"(per repeat {ratios.min():.2f}-{ratios.max():.2f})"
                 )
-        print(f"  {ours} / ceiling: {np.median(fps[ours]) / np.median(fps[names[0]]):.2f}")
+        if ours in fps and all_names[0] in fps:
+            ceiling = np.median(fps[all_names[0]])
+            print(f"  {ours} / ceiling: {np.median(fps[ours]) / ceiling:.2f}")
 
 
 if __name__ == "__main__":

@@ -44,6 +44,7 @@ TUNED = (
     "clip_vloss",
     "target_kl",
     "decoupled",
+    "update_threads",
 )
 TUNED_COUNTS = (
     "update_epochs",

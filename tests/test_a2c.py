@@ -25,7 +25,7 @@ from vin_doom.agents.checkpoint import (
 )
 from vin_doom.agents.config import A2CConfig
 from vin_doom.agents.evaluate import evaluate, wilson_interval
-from vin_doom.agents.learner import signals_deferred
+from vin_doom.agents.learner import make_learner, signals_deferred
 from vin_doom.agents.trainer import train
 
 LENGTH = 6  # corridor cells; the goal is the last one
@@ -482,3 +482,34 @@ def test_a_signal_during_an_update_waits_for_its_end(number):
         assert finished and signal.getsignal(number) is stop
     finally:
         signal.signal(number, previous)
+
+
+def test_a_synchronous_update_runs_on_its_own_thread_count():
+    """``update_threads``: the synchronous update runs on that many torch threads (the env
+    workers wait meanwhile), and the loop gets its own count back; the overlapped
+    learner, whose update runs beside the workers, keeps the loop's count."""
+    model = torch.nn.Linear(2, 2)
+    seen = []
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with make_learner(model, lambda _: seen.append(torch.get_num_threads()) or {}, False,
+                          update_threads=2) as sync:  # fmt: skip
+            sync.submit(None)
+        assert seen == [2] and torch.get_num_threads() == 1
+        with make_learner(model, lambda _: seen.append(torch.get_num_threads()) or {}, True,
+                          update_threads=2) as overlapped:  # fmt: skip
+            overlapped.submit(None)
+            overlapped.wait()
+        assert seen == [2, 1]
+    finally:
+        torch.set_num_threads(before)
+    with pytest.raises(ValueError, match="update_threads must be >= 1"):
+        A2CConfig(update_threads=0).check()
+
+
+def test_a_run_resumes_on_another_update_thread_count(tmp_path):
+    cfg = config(tmp_path, frames=20, overlap=False, update_threads=2)
+    assert load_checkpoint(run(cfg).checkpoint)["config"]["update_threads"] == 2
+    resumed = run(dataclasses.replace(cfg, frames=40, update_threads=None), resume=True)
+    assert resumed.update == 4

@@ -247,6 +247,11 @@ class A2CConfig:
         "torch's intra-op threads. 1: the env workers own the other cores, and torch's "
         "spinning threads slow down badly on a core they share with a worker.",
     )
+    update_threads: int | None = _help(
+        None,
+        "torch's threads during a synchronous update (--no-overlap), while the env workers "
+        "wait for it idle; default: --torch-threads.",
+    )
     tutor: str | None = _help(None, "TS/ATS checkpoint whose tutor to load (ts/ats only).")
     freeze_tutor: bool = _help(False, "Keep the tutor's weights fixed (ts/ats only).")
     out: str | None = _help(
@@ -351,6 +356,8 @@ class A2CConfig:
         ):
             if getattr(resolved, name) < 1:
                 raise ValueError(f"{name} must be >= 1")
+        if self.update_threads is not None and self.update_threads < 1:
+            raise ValueError("update_threads must be >= 1")
         if not 0 <= self.gae_lambda <= 1:
             raise ValueError("gae_lambda must be in [0, 1]")
         if any(getattr(resolved, name) < 0 for name in AUX_WEIGHTS.values()):

@@ -70,13 +70,14 @@ class SyncLearner(Learner):
     a model on a GPU acts through a CPU copy that takes its weights after each update (a
     rollout's batch of a few observations is no work for a GPU, and the envs are here)."""
 
-    def __init__(self, model: nn.Module, update: Update) -> None:
+    def __init__(self, model: nn.Module, update: Update, threads: int | None = None) -> None:
         on_cpu = all(p.device.type == "cpu" for p in model.parameters())
         super().__init__(model if on_cpu else behaviour_copy(model), update)
         self._model = model
+        self._threads = threads
 
     def submit(self, rollout: Any) -> Losses | None:
-        with signals_deferred():
+        with signals_deferred(), torch_threads(self._threads):
             losses = self._update(rollout)
         if self.actor is not self._model:
             copy_weights(self._model, self.actor)
@@ -146,13 +147,34 @@ def value_error(error: torch.Tensor, huber: float | None) -> torch.Tensor:
     return torch.where(size <= huber, squared, 2 * huber * size - huber**2)
 
 
+@contextlib.contextmanager
+def torch_threads(count: int | None) -> Iterator[None]:
+    """torch's intra-op threads set to ``count`` inside (None: left as they are)."""
+    if count is None:
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(count)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 def make_learner(
-    model: nn.Module, update: Update, overlap: bool, actor_precision: str | None = None
+    model: nn.Module,
+    update: Update,
+    overlap: bool,
+    actor_precision: str | None = None,
+    update_threads: int | None = None,
 ) -> Learner:
-    """`ThreadedLearner` if ``overlap``, else `SyncLearner`; an actor that is a CPU copy of
-    the model computes in ``actor_precision`` (the model's own, on a GPU, may not suit the
-    CPU)."""
-    learner = (ThreadedLearner if overlap else SyncLearner)(model, update)
+    """`ThreadedLearner` if ``overlap``, else `SyncLearner` (its updates on
+    ``update_threads`` threads); an actor that is a CPU copy of the model computes in
+    ``actor_precision`` (the model's own, on a GPU, may not suit the CPU)."""
+    if overlap:
+        learner: Learner = ThreadedLearner(model, update)
+    else:
+        learner = SyncLearner(model, update, update_threads)
     if actor_precision is not None and learner.actor is not model:
         learner.actor.precision = actor_precision
     return learner

@@ -102,9 +102,10 @@ log = logging.getLogger(__name__)
 FAULT_LIMIT = 10
 FAULT_WINDOW = 600.0
 #: Config fields that may differ between a checkpoint and the run that resumes it.
-RESUMABLE_CHANGES = ("frames", "out", "log_every", "torch_threads", "device")
+RESUMABLE_CHANGES = ("frames", "out", "log_every", "torch_threads", "update_threads", "device")
 #: What a checkpoint written before a field existed was trained with.
 VALUES_BEFORE_THE_FIELD = {
+    "update_threads": None,
     "colour": False,
     "overlap": False,
     "precision": "fp32",
@@ -236,7 +237,9 @@ def _train(run: TrainingRun, envs: VectorEnv, *, resume: bool, bar: bool) -> Tra
     n, obs_shape = envs.num_envs, observation_shape(config)
     target_shapes = dict(run.model.aux_shapes)  # a head per weighted auxiliary target
     cpu_precision = resolve_precision(config.precision)  # of an actor copied off a GPU
-    learner = make_learner(run.model, run.learn, config.overlap, cpu_precision)
+    learner = make_learner(
+        run.model, run.learn, config.overlap, cpu_precision, config.update_threads
+    )
     policy = traced(learner.actor, torch.zeros((n, *obs_shape), dtype=torch.uint8))
     run.started = time.perf_counter()
     with distributed.stop_requests(world) as stop_requests:
