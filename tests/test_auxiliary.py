@@ -198,13 +198,14 @@ def test_the_depth_head_learns_and_the_agent_still_does(tmp_path, algo):
     updates = 60
     cfg = config(
         tmp_path, algo, algo=algo, aux_depth=1.0, frames=updates * 40, num_envs=4,
-        num_steps=10, num_minibatches=2, log_every=5, reward_scale=1.0,
+        num_steps=10, num_minibatches=2, log_every=1, reward_scale=1.0,
     )  # fmt: skip
     result = train(cfg, make_envs=depth_corridors, progress=False)
     rows = csv.DictReader((tmp_path / algo / "progress.csv").open())
     losses = [float(r["depth_loss"]) for r in rows]
-    # Against the first rows' mean, not the first row's: one row is a few minibatches, and
-    # where the CPU computes in fp32 rather than bf16 the curve's first rows differ.
+    # A row per update: PPO's 8 minibatch steps an update bring most of the fall into its
+    # first rows, and at its constant lr the last rows stay noisy. Against the first rows'
+    # mean, since where the CPU computes in fp32 rather than bf16 those rows differ.
     assert losses[-1] < np.mean(losses[:3]) / 5, losses
     # The checkpoint builds its head back; the policy plays the corridor without targets.
     data = load_checkpoint(result.checkpoint)

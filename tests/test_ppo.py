@@ -138,7 +138,7 @@ def test_learns_the_corridor(tmp_path, loop):
     updates = 40
     cfg = ppo(
         tmp_path, "a", frames=updates * 64, num_envs=4, num_steps=16, num_minibatches=4,
-        log_every=10, **loop,
+        log_every=10, anneal_lr=True, **loop,
     )  # fmt: skip
     result = run(cfg)
     assert result.update == updates and result.agent_steps == updates * 64
@@ -185,7 +185,10 @@ def test_resume_equals_uninterrupted(tmp_path, loop):
     # The interrupted run has the whole run's budget, so its annealed learning rates are the
     # whole run's: it stops at update 10 (a segment end), and the resumed run does the rest.
     def whole_budget(name):
-        return ppo(tmp_path, name, frames=20 * 10, checkpoint_every=5, log_every=5, **loop)
+        return ppo(
+            tmp_path, name, frames=20 * 10, checkpoint_every=5, log_every=5, anneal_lr=True,
+            **loop,
+        )  # fmt: skip
 
     whole = run(whole_budget("whole"))
     with pytest.raises(KeyboardInterrupt):
@@ -363,8 +366,7 @@ def test_algo_picks_its_defaults_and_an_explicit_value_wins(tmp_path):
     assert "Default: a2c 7e-4, ppo 2.5e-4." in A2CConfig.help("lr")
     saved = load_checkpoint(run(ppo(tmp_path, frames=20, lr=None)).checkpoint)["config"]
     assert saved["lr"] == 2.5e-4 and saved["normalize_advantages"] is True  # resolved
-    assert A2CConfig().aux_weights == {"depth": 1.0, "goal": 1.0}  # PPO's defaults
-    assert A2CConfig(algo="a2c").aux_weights == {}
+    assert A2CConfig().aux_weights == A2CConfig(algo="a2c").aux_weights == {}  # off by default
     assert A2CConfig(aux_depth=0.5, aux_goal=0.0).aux_weights == {"depth": 0.5}
 
 

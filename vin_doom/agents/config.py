@@ -55,15 +55,15 @@ ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
         "num_envs": 8,
         "num_steps": 128,
         "lr": 2.5e-4,
-        "anneal_lr": True,
+        # Synchronous, at a constant lr and without the auxiliary losses: in 1bed each of
+        # those, put back alone, cost seed 1 half its success or more (docs/results.md).
+        "anneal_lr": False,
         "normalize_advantages": True,
-        # The auxiliary losses beat plain PPO in 1bed and 4bed; a reward scale of 0.1 helped
-        # in 1bed only, and with them it hurt in 4bed (docs/results.md).
         "reward_scale": 1.0,
-        "aux_depth": 1.0,
-        "aux_goal": 1.0,
+        "aux_depth": 0.0,
+        "aux_goal": 0.0,
         "aux_pointgoal": 0.0,
-        "overlap": True,
+        "overlap": False,
     },
 }
 #: Auxiliary target (`vin_doom.envs.wrappers.AUX_TARGETS`) -> the field holding its weight.
