@@ -20,8 +20,9 @@ strictly synchronous float32 A2C that SB3 computes. The ceiling uses vin-doom's 
 env; SB3 uses its own SubprocVecEnv. Each setup runs ``--repeats`` times, in a rotating
 order so that a slow spell of the machine does not hit one setup only; medians are printed,
 and the ratio's range over the repeats (each repeat's runs side by side). `vin train`'s
-PPO (its defaults: 8 envs x 128 steps, the auxiliary losses; without them; synchronous;
-decoupled) is timed in the same rotation and printed beside, not divided by SB3's A2C.
+PPO (its defaults: 8 envs x 128 steps, synchronous, no auxiliary loss; with more threads
+for the update; overlapped; decoupled; with the auxiliary losses) is timed in the same
+rotation and printed beside, not divided by SB3's A2C.
 """
 
 from __future__ import annotations
@@ -180,19 +181,21 @@ def main() -> None:
             frames, envs, steps, threads, warmup
         ),
         "SB3 A2C, 1 thread": lambda: sb3_rate(frames, envs, steps, 1, warmup),
-        # PPO's own defaults (8 envs x 128 steps, the auxiliary losses): reported, not
-        # compared with SB3's A2C, whose rollout is another shape.
+        # PPO's own defaults (8 envs x 128 steps, synchronous, no auxiliary loss): reported,
+        # not compared with SB3's A2C, whose rollout is another shape.
         "vin train --algo ppo (defaults)": lambda: vin_rate(frames, warmup, **ppo),
-        "vin train --algo ppo, no auxiliary losses": lambda: vin_rate(
-            frames, warmup, **ppo, aux_depth=0.0, aux_goal=0.0
-        ),
-        # What PPO's synchronous loop costs (1bed learns better without the lag), and what
-        # the decoupled ratio's extra forward pass costs with it.
-        "vin train --algo ppo --no-overlap": lambda: vin_rate(frames, warmup, **ppo, overlap=False),
-        "vin train --algo ppo --decoupled": lambda: vin_rate(frames, warmup, **ppo, decoupled=True),
         # The synchronous update may use the cores its waiting env workers leave idle.
-        "vin train --algo ppo --no-overlap --update-threads 2": lambda: vin_rate(
-            frames, warmup, **ppo, overlap=False, update_threads=2
+        "vin train --algo ppo --update-threads 2": lambda: vin_rate(
+            frames, warmup, **ppo, update_threads=2
+        ),
+        # What the overlap would gain (1bed learns worse with the lag), the decoupled ratio's
+        # extra forward pass with it, and the auxiliary losses (the labels buffer, two heads).
+        "vin train --algo ppo --overlap": lambda: vin_rate(frames, warmup, **ppo, overlap=True),
+        "vin train --algo ppo --overlap --decoupled": lambda: vin_rate(
+            frames, warmup, **ppo, overlap=True, decoupled=True
+        ),
+        "vin train --algo ppo --aux-depth 1 --aux-goal 1": lambda: vin_rate(
+            frames, warmup, **ppo, aux_depth=1.0, aux_goal=1.0
         ),
     }
     all_names = list(setups)  # the ratios below name setups by their place here
