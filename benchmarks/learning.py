@@ -28,24 +28,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-from train_speed import vin_a2c_policy
+from train_speed import FRAME_SKIP, SB3_ENVS, SB3_PPO, vin_a2c_policy
 
 from vin_doom.agents.evaluate import wilson_interval
 from vin_doom.envs.wrappers import make_training_env
-
-FRAME_SKIP = 4
-SB3_PPO = {
-    "n_steps": 128,
-    "batch_size": 256,
-    "n_epochs": 4,
-    "clip_range": 0.1,
-    "gae_lambda": 0.95,
-    "learning_rate": 2.5e-4,
-    "ent_coef": 0.01,
-    "vf_coef": 0.5,
-    "max_grad_norm": 0.5,
-}
-SB3_ENVS = 8
 
 
 def vin_run(args: argparse.Namespace, seed: int, out: Path) -> dict:

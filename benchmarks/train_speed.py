@@ -22,7 +22,8 @@ order so that a slow spell of the machine does not hit one setup only; medians a
 and the ratio's range over the repeats (each repeat's runs side by side). `vin train`'s
 PPO (its defaults: 8 envs x 128 steps, synchronous, no auxiliary loss; with more threads
 for the update; overlapped; decoupled; with the auxiliary losses) is timed in the same
-rotation and printed beside, not divided by SB3's A2C.
+rotation and divided by SB3's PPO (CleanRL's Atari settings on 8 envs, its NatureCNN: the
+learning benchmark's baseline, `learning.py`), not by SB3's A2C.
 """
 
 from __future__ import annotations
@@ -46,6 +47,19 @@ from vin_doom.envs.vector import make_vector_env, preload_worker_modules
 from vin_doom.envs.wrappers import make_training_env
 
 FRAME_SKIP = 4
+#: SB3 PPO with CleanRL's Atari settings, the learning benchmark's (`learning.py`) baseline.
+SB3_PPO = {
+    "n_steps": 128,
+    "batch_size": 256,
+    "n_epochs": 4,
+    "clip_range": 0.1,
+    "gae_lambda": 0.95,
+    "learning_rate": 2.5e-4,
+    "ent_coef": 0.01,
+    "vf_coef": 0.5,
+    "max_grad_norm": 0.5,
+}
+SB3_ENVS = 8
 
 
 class Rate:
@@ -92,8 +106,13 @@ def vin_a2c_policy() -> dict[str, Any]:
     return {"features_extractor_class": VinA2CFeatures, "net_arch": []}
 
 
-def sb3_rate(frames: int, envs: int, steps: int, threads: int, warmup: float) -> Rate:
-    from stable_baselines3 import A2C
+def sb3_rate(
+    frames: int, envs: int, steps: int, threads: int, warmup: float, algo: str = "a2c"
+) -> Rate:
+    """SB3 A2C with vin-doom's A2C net and ``envs`` x ``steps`` rollouts, or (``algo="ppo"``)
+    SB3 PPO("CnnPolicy") with `SB3_PPO` on `SB3_ENVS` envs, as the learning benchmark runs it
+    (``envs`` and ``steps`` are then unused)."""
+    from stable_baselines3 import A2C, PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import SubprocVecEnv
@@ -115,18 +134,16 @@ def sb3_rate(frames: int, envs: int, steps: int, threads: int, warmup: float) ->
     started = time.perf_counter()
     vec = make_vec_env(
         make_training_env,
-        n_envs=envs,
+        n_envs=SB3_ENVS if algo == "ppo" else envs,
         vec_env_cls=SubprocVecEnv,
         vec_env_kwargs={"start_method": "forkserver"},
     )
-    model = A2C(
-        "CnnPolicy",
-        vec,
-        n_steps=steps,
-        policy_kwargs=vin_a2c_policy(),
-        seed=0,
-        device="cpu",
-    )
+    if algo == "ppo":
+        model = PPO("CnnPolicy", vec, seed=0, device="cpu", **SB3_PPO)
+    else:
+        model = A2C(
+            "CnnPolicy", vec, n_steps=steps, policy_kwargs=vin_a2c_policy(), seed=0, device="cpu"
+        )
     marks = Marks()
     model.learn(total_timesteps=frames // FRAME_SKIP, callback=marks)
     ended = time.perf_counter()
@@ -197,10 +214,16 @@ def main() -> None:
         "vin train --algo ppo --aux-depth 1 --aux-goal 1": lambda: vin_rate(
             frames, warmup, **ppo, aux_depth=1.0, aux_goal=1.0
         ),
+        # The learning benchmark's baseline, without its learning: bar 2's speed ratio.
+        f"SB3 PPO (CleanRL Atari), {threads} threads": lambda: sb3_rate(
+            frames, 0, 0, threads, warmup, algo="ppo"
+        ),
     }
     all_names = list(setups)  # the ratios below name setups by their place here
     if args.only:
         setups = {name: run for name, run in setups.items() if args.only in name}
+        if not setups:
+            parser.error(f"--only {args.only!r} names no setup of: {', '.join(all_names)}")
     names = list(setups)
     rates: dict[str, list[Rate]] = {name: [] for name in names}
     for repeat in range(args.repeats):
@@ -222,6 +245,13 @@ def main() -> None:
                     f"  {mine} / {theirs}: {np.median(fps[mine]) / np.median(fps[theirs]):.2f}x "
                     f"(per repeat {ratios.min():.2f}-{ratios.max():.2f})"
                 )
+        sb3_ppo = all_names[-1]
+        for mine in (name for name in all_names[5:-1] if name in fps and sb3_ppo in fps):
+            ratios = np.divide(fps[mine], fps[sb3_ppo])
+            print(
+                f"  {mine} / SB3 PPO: {np.median(fps[mine]) / np.median(fps[sb3_ppo]):.2f}x "
+                f"(per repeat {ratios.min():.2f}-{ratios.max():.2f})"
+            )
         if ours in fps and all_names[0] in fps:
             ceiling = np.median(fps[all_names[0]])
             print(f"  {ours} / ceiling: {np.median(fps[ours]) / ceiling:.2f}")
