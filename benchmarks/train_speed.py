@@ -177,7 +177,9 @@ def main() -> None:
     parser.add_argument(
         "--warmup", type=float, default=0.1, help="share of the frames left out of the steady rate"
     )
-    parser.add_argument("--only", help="time only the setups whose name holds this")
+    parser.add_argument(
+        "--only", help="time only the setups whose name holds one of these (comma-separated)"
+    )
     args = parser.parse_args()
     preload_worker_modules()  # as `vin train` does
     print(
@@ -221,7 +223,8 @@ def main() -> None:
     }
     all_names = list(setups)  # the ratios below name setups by their place here
     if args.only:
-        setups = {name: run for name, run in setups.items() if args.only in name}
+        parts = args.only.split(",")
+        setups = {name: run for name, run in setups.items() if any(p in name for p in parts)}
         if not setups:
             parser.error(f"--only {args.only!r} names no setup of: {', '.join(all_names)}")
     names = list(setups)
