@@ -1,6 +1,7 @@
 """Training throughput of `vin train` against Stable-Baselines3 A2C, same run, same setup.
 
 Run: python benchmarks/train_speed.py [--frames 40000] [--envs 2] [--steps 20] [--repeats 3]
+     [--only "ppo (defaults),SB3 PPO"]
 
 Both train A2C on the same env (`make_training_env("1bed")`: 4 stacked 84x84 grayscale
 frames, frame skip 4), the same network (vin-doom's A2C net: four convolutions, a 512-unit
