@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import math
 import os
@@ -513,3 +514,43 @@ def test_a_run_resumes_on_another_update_thread_count(tmp_path):
     assert load_checkpoint(run(cfg).checkpoint)["config"]["update_threads"] == 2
     resumed = run(dataclasses.replace(cfg, frames=40, update_threads=None), resume=True)
     assert resumed.update == 4
+
+
+@pytest.mark.parametrize("overlap", [False, True], ids=["synchronous", "overlap"])
+def test_a_run_stops_once_its_training_success_reaches_stop_success(tmp_path, overlap):
+    cfg = config(tmp_path, frames=400 * 10, stop_success=0.9, log_every=1, overlap=overlap)
+    result = run(cfg)
+    assert 0 < result.update < 400  # the corridor is learned in about 120 updates
+    rows = list(csv.DictReader((tmp_path / "run" / "progress.csv").open()))
+    assert int(rows[-1]["update"]) == result.update
+    assert int(rows[-1]["episodes"]) >= 100 and float(rows[-1]["success_rate"]) >= 0.9
+    # It stopped at the first update whose window of 100 episodes had reached 0.9; with the
+    # overlap a row is logged one rollout late, so the row before may show it already.
+    before = rows[:-2] if overlap else rows[:-1]
+    assert all(float(r["success_rate"]) < 0.9 or int(r["episodes"]) < 100 for r in before)
+    assert load_checkpoint(result.checkpoint)["update"] == result.update
+    # Resumed, the run is still solved: nothing more to do.
+    assert run(dataclasses.replace(cfg, frames=800 * 10), resume=True).update == result.update
+    # Without the target the same seed runs its whole budget.
+    assert (
+        run(
+            dataclasses.replace(cfg, frames=200 * 10, stop_success=None, out=str(tmp_path / "b"))
+        ).update
+        == 200
+    )
+
+
+def test_a_curriculum_run_stops_only_on_episodes_from_every_start(tmp_path):
+    cfg = config(tmp_path, frames=400 * 10, stop_success=0.9, curriculum=True, curriculum_start=0.2)
+    result = run(cfg)
+    rows = list(csv.DictReader((tmp_path / "run" / "progress.csv").open()))
+    assert result.update < 400 and float(rows[-1]["start_share"]) == 1.0
+    # It had reached the target earlier, on near starts, and went on.
+    early = [r for r in rows if float(r["start_share"]) < 1.0 and int(r["episodes"]) >= 100]
+    assert any(float(r["success_rate"]) >= 0.9 for r in early)
+
+
+def test_stop_success_must_be_a_rate(tmp_path):
+    for bad in (0.0, 1.5, -0.1):
+        with pytest.raises(ValueError, match="stop_success"):
+            config(tmp_path, stop_success=bad).check()

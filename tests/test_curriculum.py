@@ -42,3 +42,15 @@ def test_its_state_round_trips():
     again = Curriculum(share=1.0, target=0.5)
     again.load(curriculum.state())
     assert again == curriculum
+
+
+def test_it_is_done_at_every_start_with_a_full_window_there():
+    curriculum = Curriculum(share=0.5, target=0.8)
+    for _ in range(WINDOW):
+        curriculum.count(1.0)
+    assert not curriculum.done()  # a full window, at half the starts
+    assert curriculum.widen() and curriculum.share == 1.0
+    assert not curriculum.done()  # every start, no episode finished there yet
+    for _ in range(WINDOW):
+        curriculum.count(0.0)
+    assert curriculum.done()  # done says where the episodes come from, not how they went

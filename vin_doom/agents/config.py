@@ -139,6 +139,11 @@ class A2CConfig:
     frames: int = _help(
         1_000_000, "Budget in game frames (= agent steps x frame skip, summed over envs)."
     )
+    stop_success: float | None = _help(
+        None,
+        "Stop before the budget once the training success rate of the last 100 finished "
+        "episodes reaches this (e.g. 0.95); the checkpoint is then the run's last.",
+    )
     num_envs: int | None = _per_algo(
         "num_envs", "Parallel envs (spread over one worker process per core)."
     )
@@ -358,6 +363,8 @@ class A2CConfig:
                 raise ValueError(f"{name} must be >= 1")
         if self.update_threads is not None and self.update_threads < 1:
             raise ValueError("update_threads must be >= 1")
+        if self.stop_success is not None and not 0 < self.stop_success <= 1:
+            raise ValueError("stop_success must be in (0, 1]")
         if not 0 <= self.gae_lambda <= 1:
             raise ValueError("gae_lambda must be in [0, 1]")
         if any(getattr(resolved, name) < 0 for name in AUX_WEIGHTS.values()):

@@ -50,6 +50,10 @@ class Curriculum:
         self.recent = []
         return True
 
+    def done(self) -> bool:
+        """At the whole start distribution, with a full window of episodes finished there."""
+        return self.share >= 1 and len(self.recent) >= WINDOW
+
     def state(self) -> dict[str, Any]:
         """What a checkpoint keeps (`load`)."""
         return {"share": self.share, "recent": list(self.recent)}

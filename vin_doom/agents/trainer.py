@@ -102,9 +102,18 @@ log = logging.getLogger(__name__)
 FAULT_LIMIT = 10
 FAULT_WINDOW = 600.0
 #: Config fields that may differ between a checkpoint and the run that resumes it.
-RESUMABLE_CHANGES = ("frames", "out", "log_every", "torch_threads", "update_threads", "device")
+RESUMABLE_CHANGES = (
+    "frames",
+    "stop_success",
+    "out",
+    "log_every",
+    "torch_threads",
+    "update_threads",
+    "device",
+)
 #: What a checkpoint written before a field existed was trained with.
 VALUES_BEFORE_THE_FIELD = {
+    "stop_success": None,
     "update_threads": None,
     "colour": False,
     "overlap": False,
@@ -277,6 +286,8 @@ def _updates(
     next_obs, next_targets = torch.zeros((n, *obs_shape), dtype=torch.uint8), {}
     next_autoreset = torch.zeros(n, dtype=torch.bool)
     for iteration in range(run.start_update, config.num_updates):
+        if run.solved():
+            break
         run.steer(envs)
         if iteration == run.start_update or iteration % config.checkpoint_every == 0:
             # Segment start: the learner catches up (and checkpoints), then every env
@@ -455,6 +466,27 @@ class TrainingRun:
         if self.curriculum is not None:
             success = episode[2]
             self.curriculum.count(success if success == success else 0.0)  # NaN: unknown
+
+    def solved(self) -> bool:
+        """``config.stop_success`` reached by a full window of finished episodes, from the
+        whole start distribution (a curriculum's near starts do not count). Every rank
+        decides alike: after `share` they hold the same episodes."""
+        target = self.config.stop_success
+        if target is None or len(self.recent) < RECENT_EPISODES:
+            return False
+        if self.curriculum is not None and not self.curriculum.done():
+            return False
+        success = episode_stats(self.recent)["success_rate"]
+        if not success >= target:  # NaN (an env without success info) never stops a run
+            return False
+        if self.world.is_main:
+            log.info(
+                "training success %.2f >= %.2f at update %d: stopped before the budget",
+                success,
+                target,
+                self.update,
+            )
+        return True
 
     def steer(self, envs: VectorEnv) -> None:
         """Before a rollout: the curriculum widened if its episodes earned it, and its share
