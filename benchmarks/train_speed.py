@@ -250,7 +250,8 @@ def main() -> None:
                     f"(per repeat {ratios.min():.2f}-{ratios.max():.2f})"
                 )
         sb3_ppo = all_names[-1]
-        for mine in (name for name in all_names[5:-1] if name in fps and sb3_ppo in fps):
+        vin_ppo = [name for name in all_names if name.startswith("vin train --algo ppo")]
+        for mine in (name for name in vin_ppo if name in fps and sb3_ppo in fps):
             ratios = np.divide(fps[mine], fps[sb3_ppo])
             print(
                 f"  {mine} / SB3 PPO: {np.median(fps[mine]) / np.median(fps[sb3_ppo]):.2f}x "
