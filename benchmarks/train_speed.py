@@ -235,6 +235,8 @@ def main() -> None:
             rates[name].append(setups[name]())
             torch.set_num_threads(threads)
     ours, strict, sb3 = all_names[1], all_names[2], all_names[3:5]
+    sb3_ppo = all_names[-1]
+    vin_ppo = [name for name in all_names if name.startswith("vin train --algo ppo")]
     for kind in ("steady", "total"):
         fps = {name: [getattr(r, kind) for r in rates[name]] for name in names}
         title = "steady state" if kind == "steady" else "whole run, start-up included"
@@ -249,8 +251,6 @@ def main() -> None:
                     f"  {mine} / {theirs}: {np.median(fps[mine]) / np.median(fps[theirs]):.2f}x "
                     f"(per repeat {ratios.min():.2f}-{ratios.max():.2f})"
                 )
-        sb3_ppo = all_names[-1]
-        vin_ppo = [name for name in all_names if name.startswith("vin train --algo ppo")]
         for mine in (name for name in vin_ppo if name in fps and sb3_ppo in fps):
             ratios = np.divide(fps[mine], fps[sb3_ppo])
             print(
