@@ -61,6 +61,9 @@ SB3_PPO = {
     "max_grad_norm": 0.5,
 }
 SB3_ENVS = 8
+CEILING = "random actions (ceiling)"
+VIN_A2C = "vin train --algo a2c"
+VIN_PPO = "vin train --algo ppo"
 
 
 class Rate:
@@ -110,9 +113,8 @@ def vin_a2c_policy() -> dict[str, Any]:
 def sb3_rate(
     frames: int, envs: int, steps: int, threads: int, warmup: float, algo: str = "a2c"
 ) -> Rate:
-    """SB3 A2C with vin-doom's A2C net and ``envs`` x ``steps`` rollouts, or (``algo="ppo"``)
-    SB3 PPO("CnnPolicy") with `SB3_PPO` on `SB3_ENVS` envs, as the learning benchmark runs it
-    (``envs`` and ``steps`` are then unused)."""
+    """SB3 A2C with vin-doom's A2C net, or (``algo="ppo"``) SB3 PPO("CnnPolicy") with the rest
+    of `SB3_PPO`, as the learning benchmark runs it; ``envs`` x ``steps`` rollouts."""
     from stable_baselines3 import A2C, PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
@@ -135,12 +137,13 @@ def sb3_rate(
     started = time.perf_counter()
     vec = make_vec_env(
         make_training_env,
-        n_envs=SB3_ENVS if algo == "ppo" else envs,
+        n_envs=envs,
         vec_env_cls=SubprocVecEnv,
         vec_env_kwargs={"start_method": "forkserver"},
     )
     if algo == "ppo":
-        model = PPO("CnnPolicy", vec, seed=0, device="cpu", **SB3_PPO)
+        settings = {**SB3_PPO, "n_steps": steps}
+        model = PPO("CnnPolicy", vec, seed=0, device="cpu", **settings)
     else:
         model = A2C(
             "CnnPolicy", vec, n_steps=steps, policy_kwargs=vin_a2c_policy(), seed=0, device="cpu"
@@ -191,38 +194,34 @@ def main() -> None:
     frames, envs, steps, warmup = args.frames, args.envs, args.steps, args.warmup
     a2c = {"algo": "a2c", "num_envs": envs, "num_steps": steps}
     ppo = {"algo": "ppo", "log_every": 1}  # its updates are 25x larger: a row each
+    # The setups each ratio divides, by name, so that --only and the table's order can change.
+    ceiling, ours, strict = CEILING, VIN_A2C, f"{VIN_A2C} --no-overlap, fp32"
+    sb3_a2c = [f"SB3 A2C, {threads} threads (default)", "SB3 A2C, 1 thread"]
+    sb3_ppo = f"SB3 PPO (CleanRL Atari), {threads} threads"
     setups = {
-        "random actions (ceiling)": lambda: random_rate(frames, envs, warmup),
-        "vin train --algo a2c": lambda: vin_rate(frames, warmup, **a2c),
-        "vin train --algo a2c --no-overlap, fp32": lambda: vin_rate(
-            frames, warmup, **a2c, overlap=False, precision="fp32"
-        ),
-        f"SB3 A2C, {threads} threads (default)": lambda: sb3_rate(
-            frames, envs, steps, threads, warmup
-        ),
-        "SB3 A2C, 1 thread": lambda: sb3_rate(frames, envs, steps, 1, warmup),
+        ceiling: lambda: random_rate(frames, envs, warmup),
+        ours: lambda: vin_rate(frames, warmup, **a2c),
+        strict: lambda: vin_rate(frames, warmup, **a2c, overlap=False, precision="fp32"),
+        sb3_a2c[0]: lambda: sb3_rate(frames, envs, steps, threads, warmup),
+        sb3_a2c[1]: lambda: sb3_rate(frames, envs, steps, 1, warmup),
         # PPO's own defaults (8 envs x 128 steps, synchronous, no auxiliary loss): reported,
         # not compared with SB3's A2C, whose rollout is another shape.
-        "vin train --algo ppo (defaults)": lambda: vin_rate(frames, warmup, **ppo),
+        f"{VIN_PPO} (defaults)": lambda: vin_rate(frames, warmup, **ppo),
         # The synchronous update may use the cores its waiting env workers leave idle.
-        "vin train --algo ppo --update-threads 2": lambda: vin_rate(
-            frames, warmup, **ppo, update_threads=2
-        ),
+        f"{VIN_PPO} --update-threads 2": lambda: vin_rate(frames, warmup, **ppo, update_threads=2),
         # What the overlap would gain (1bed learns worse with the lag), the decoupled ratio's
         # extra forward pass with it, and the auxiliary losses (the labels buffer, two heads).
-        "vin train --algo ppo --overlap": lambda: vin_rate(frames, warmup, **ppo, overlap=True),
-        "vin train --algo ppo --overlap --decoupled": lambda: vin_rate(
+        f"{VIN_PPO} --overlap": lambda: vin_rate(frames, warmup, **ppo, overlap=True),
+        f"{VIN_PPO} --overlap --decoupled": lambda: vin_rate(
             frames, warmup, **ppo, overlap=True, decoupled=True
         ),
-        "vin train --algo ppo --aux-depth 1 --aux-goal 1": lambda: vin_rate(
+        f"{VIN_PPO} --aux-depth 1 --aux-goal 1": lambda: vin_rate(
             frames, warmup, **ppo, aux_depth=1.0, aux_goal=1.0
         ),
         # The learning benchmark's baseline, without its learning: bar 2's speed ratio.
-        f"SB3 PPO (CleanRL Atari), {threads} threads": lambda: sb3_rate(
-            frames, 0, 0, threads, warmup, algo="ppo"
-        ),
+        sb3_ppo: lambda: sb3_rate(frames, SB3_ENVS, SB3_PPO["n_steps"], threads, warmup, "ppo"),
     }
-    all_names = list(setups)  # the ratios below name setups by their place here
+    all_names = list(setups)
     if args.only:
         parts = args.only.split(",")
         setups = {name: run for name, run in setups.items() if any(p in name for p in parts)}
@@ -234,9 +233,7 @@ def main() -> None:
         for name in names[repeat % len(names) :] + names[: repeat % len(names)]:
             rates[name].append(setups[name]())
             torch.set_num_threads(threads)
-    ours, strict, sb3 = all_names[1], all_names[2], all_names[3:5]
-    sb3_ppo = all_names[-1]
-    vin_ppo = [name for name in all_names if name.startswith("vin train --algo ppo")]
+    vin_ppo = [name for name in all_names if name.startswith(VIN_PPO)]
     for kind in ("steady", "total"):
         fps = {name: [getattr(r, kind) for r in rates[name]] for name in names}
         title = "steady state" if kind == "steady" else "whole run, start-up included"
@@ -245,7 +242,7 @@ def main() -> None:
             runs = " ".join(f"{f:.0f}" for f in fps[name])
             print(f"  {name:34s} {np.median(fps[name]):7.0f}  ({runs})")
         for mine in (name for name in (ours, strict) if name in fps):
-            for theirs in (name for name in sb3 if name in fps):
+            for theirs in (name for name in sb3_a2c if name in fps):
                 ratios = np.divide(fps[mine], fps[theirs])
                 print(
                     f"  {mine} / {theirs}: {np.median(fps[mine]) / np.median(fps[theirs]):.2f}x "
@@ -257,9 +254,8 @@ def main() -> None:
                 f"  {mine} / SB3 PPO: {np.median(fps[mine]) / np.median(fps[sb3_ppo]):.2f}x "
                 f"(per repeat {ratios.min():.2f}-{ratios.max():.2f})"
             )
-        if ours in fps and all_names[0] in fps:
-            ceiling = np.median(fps[all_names[0]])
-            print(f"  {ours} / ceiling: {np.median(fps[ours]) / ceiling:.2f}")
+        if ours in fps and ceiling in fps:
+            print(f"  {ours} / ceiling: {np.median(fps[ours]) / np.median(fps[ceiling]):.2f}")
 
 
 if __name__ == "__main__":
