@@ -17,7 +17,7 @@ import typer
 from vin_doom.agents.config import A2CConfig
 from vin_doom.agents.evaluate import DEFAULT_EVAL_ENVS
 from vin_doom.experiments.config import EVAL_EPISODES, EXECUTORS, ExperimentConfig
-from vin_doom.plans.sets import DEFAULT_SCENE, SETS
+from vin_doom.plans.sets import SETS
 from vin_doom.signals import terminate_as_interrupt
 
 from .common import check_output, fail, one_line_errors, say, start_env_server
@@ -57,7 +57,10 @@ Checkpoint = Annotated[
 ]
 Scene = Annotated[
     str | None,
-    typer.Option(help=f"Scene to evaluate in (default {DEFAULT_SCENE}).", show_default=False),
+    typer.Option(
+        help="Scene to evaluate in (default: the scene or scene set the checkpoint trained in).",
+        show_default=False,
+    ),
 ]
 Scenes = Annotated[
     str | None,
@@ -173,15 +176,27 @@ def eval_command(
         fail("--scene and --scenes exclude each other: name one scene or one scene set")
     else:
         envs = envs or DEFAULT_EVAL_ENVS
+        if scene is None and scenes is None:
+            scene, scenes = _trained_in(checkpoint)
         if scenes is not None:
             evaluate_scene_set(
                 checkpoint, scenes, episodes, seed, greedy, json_out, envs, obstacles
             )
         else:
-            scene = scene or DEFAULT_SCENE
             evaluate_checkpoint(
                 checkpoint, scene, episodes, seed, greedy, json_out, envs, obstacles
             )
+
+
+def _trained_in(checkpoint: Path) -> tuple[str | None, str | None]:
+    """(scene, None) or (None, scene set): where the checkpoint trained, the default place
+    to evaluate it (a 4bed agent scored in 1bed says little)."""
+    from vin_doom.agents.checkpoint import CheckpointError, load_checkpoint
+    from vin_doom.envs.scene import is_scene_set
+
+    with one_line_errors(CheckpointError):
+        scene = str(load_checkpoint(checkpoint)["config"]["scene"])
+    return (None, scene) if is_scene_set(scene) else (scene, None)
 
 
 def evaluate_checkpoint(

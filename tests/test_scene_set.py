@@ -8,6 +8,7 @@ import math
 import warnings
 
 import pytest
+import torch
 from conftest import REPO, gone
 
 from vin_doom.agents.config import A2CConfig
@@ -189,7 +190,8 @@ def test_close_ends_every_engine_and_max_engines_closes_the_oldest(make_set):
 @pytest.mark.engine
 def test_train_on_a_set_then_eval_each_scene(in_tmp_cwd, monkeypatch):
     """A tiny run on the set (in-process, one env), then `vin eval --scenes` with short
-    episodes: a row per scene, the pooled row, and the JSON file."""
+    episodes: a row per scene, the pooled row, and the JSON file. Without --scene or
+    --scenes the checkpoint is evaluated where it trained: its set, or its one scene."""
     from typer.testing import CliRunner
     from vin_doom.cli import app
 
@@ -231,6 +233,19 @@ def test_train_on_a_set_then_eval_each_scene(in_tmp_cwd, monkeypatch):
     data = json.loads((in_tmp_cwd / "eval.json").read_text())
     assert data["scenes"] == ["1bed-01", "1bed-02"] and data["episodes"] == 4
     assert [len(r["per_episode"]) for r in data["per_scene"].values()] == [2, 2]
+
+    default = runner.invoke(app, ["eval", "--checkpoint", checkpoint, "--episodes", "1"])
+    assert default.exit_code == 0, default.output
+    assert [line.split()[0] for line in default.stdout.splitlines()[2:]] == rows
+    data = torch.load(checkpoint, weights_only=True)
+    data["config"]["scene"] = "1bed-02"  # as if trained in one scene of the set
+    torch.save(data, "one.pt")
+    args_one = ["eval", "--checkpoint", "one.pt", "--episodes", "1", "--json", "one.json"]
+    one = runner.invoke(app, args_one)
+    assert one.exit_code == 0, one.output
+    assert json.loads((in_tmp_cwd / "one.json").read_text())["scene"] == "1bed-02"
+    for name in ("one.pt", "one.json"):
+        (in_tmp_cwd / name).unlink()
 
     both = runner.invoke(app, [*args, "--scene", "1bed"])
     assert both.exit_code == 1
