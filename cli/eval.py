@@ -177,6 +177,7 @@ def eval_command(
     else:
         envs = envs or DEFAULT_EVAL_ENVS
         if scene is None and scenes is None:
+            check_output("--json", json_out)  # before any work, reading the checkpoint too
             scene, scenes = _trained_in(checkpoint)
         if scenes is not None:
             evaluate_scene_set(

@@ -262,7 +262,8 @@ def test_eval_json_on_a_full_disk_is_one_line_naming_it(tmp_path, monkeypatch):
 
     monkeypatch.setattr(Path, "write_bytes", full)
     out = tmp_path / "result.json"
-    result = CliRunner().invoke(app, ["eval", "--checkpoint", "x.pt", "--json", str(out)])
+    args = ["eval", "--checkpoint", "x.pt", "--scene", "1bed", "--json", str(out)]
+    result = CliRunner().invoke(app, args)
     assert result.exit_code == 1, result.output
     assert result.output.splitlines()[-1] == f"error: --json {out}: No space left on device"
     assert list(tmp_path.iterdir()) == []
