@@ -352,7 +352,7 @@ def test_algo_picks_its_defaults_and_an_explicit_value_wins(tmp_path):
     assert (A2CConfig().lr, A2CConfig().num_envs, A2CConfig().num_steps) == (None, None, None)
     assert A2CConfig().algo == "ppo"  # the default, since it learns where A2C did not
     ppo_config = A2CConfig(algo="ppo", frames=8 * 128 * 4 * 10)
-    assert ppo_config.resolved().lr == 2.5e-4 and ppo_config.as_dict()["num_steps"] == 128
+    assert ppo_config.resolved().lr == 5e-4 and ppo_config.as_dict()["num_steps"] == 128
     assert ppo_config.steps_per_update == 8 * 128 and ppo_config.num_updates == 10
     assert A2CConfig(algo="a2c", frames=2 * 20 * 4 * 10).num_updates == 10  # 2 envs x 20 steps
     explicit = A2CConfig(algo="ppo", lr=1e-3, num_envs=3, anneal_lr=False).resolved()
@@ -363,9 +363,9 @@ def test_algo_picks_its_defaults_and_an_explicit_value_wins(tmp_path):
         A2CConfig(algo="ppo", num_steps=0).check()
     with pytest.raises(ValueError, match="unknown algo 'dqn'"):
         A2CConfig(algo="dqn").check()
-    assert "Default: a2c 7e-4, ppo 2.5e-4." in A2CConfig.help("lr")
+    assert "Default: a2c 7e-4, ppo 5e-4." in A2CConfig.help("lr")
     saved = load_checkpoint(run(ppo(tmp_path, frames=20, lr=None)).checkpoint)["config"]
-    assert saved["lr"] == 2.5e-4 and saved["normalize_advantages"] is True  # resolved
+    assert saved["lr"] == 5e-4 and saved["normalize_advantages"] is True  # resolved
     assert A2CConfig().aux_weights == A2CConfig(algo="a2c").aux_weights == {}  # off by default
     assert A2CConfig(aux_depth=0.5, aux_goal=0.0).aux_weights == {"depth": 0.5}
 

@@ -197,7 +197,7 @@ def test_train_algo_ppo_takes_ppo_s_defaults_and_explicit_values_win(monkeypatch
     assert default == ppo  # PPO is the default algorithm
     assert ppo.algo == "ppo" and type(ppo.algo) is str
     assert {name: getattr(ppo, name) for name in ALGO_DEFAULTS["ppo"]} == ALGO_DEFAULTS["ppo"]
-    assert (ppo.lr, ppo.num_envs, ppo.num_steps) == (2.5e-4, 8, 128)
+    assert (ppo.lr, ppo.num_envs, ppo.num_steps) == (5e-4, 8, 128)
     assert (explicit.lr, explicit.num_envs, explicit.num_steps) == (1e-3, 3, 128)
     assert (a2c.algo, a2c.lr, a2c.num_envs, a2c.num_steps) == ("a2c", 7e-4, 2, 20)
     assert (a2c.reward_scale, a2c.aux_weights) == (1.0, {})

@@ -37,7 +37,7 @@ DEVICES = ("auto", "cpu", "cuda")
 #: Training algorithms: synchronous advantage actor-critic, proximal policy optimisation.
 ALGOS = ("a2c", "ppo")
 #: The one source of the settings whose default is the algorithm's (the fields are None
-#: until `A2CConfig.resolved`). A2C's are this repository's; PPO's are CleanRL's Atari PPO.
+#: until `A2CConfig.resolved`). A2C's are this repository's; PPO's start from CleanRL's Atari PPO.
 ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
     "a2c": {
         "num_envs": 2,
@@ -54,7 +54,8 @@ ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
     "ppo": {
         "num_envs": 8,
         "num_steps": 128,
-        "lr": 2.5e-4,
+        # Twice CleanRL's 2.5e-4, at which 4 of 15 1bed runs had not learned by 500k frames.
+        "lr": 5e-4,
         # Synchronous, at a constant lr and without the auxiliary losses: in 1bed each of
         # those, put back alone, cost seed 1 half its success or more (docs/results.md).
         "anneal_lr": False,
