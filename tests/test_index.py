@@ -141,6 +141,7 @@ def test_a_stale_alias_names_the_alias_the_index_and_the_missing_file(user_wads)
     assert the_users(load_scene("mine"), user_wads)
 
 
+@pytest.mark.engine  # the rebuild writes a WAD, and the build reads ViZDoom's textures
 def test_a_stale_scene_is_rebuilt_from_its_plan_where_there_is_one(user_wads):
     plans = user_wads.parent / "plans"
     plans.mkdir()
@@ -219,6 +220,7 @@ def test_build_wads_writes_a_missing_index_with_every_scene(user_wads):
     ]
 
 
+@pytest.mark.engine  # builds a WAD from a plan, which reads ViZDoom's textures
 def test_build_missing_indexes_what_it_builds(user_wads):
     (user_wads.parent / "plans").mkdir()
     (user_wads.parent / "plans" / "late.txt").write_text(HALL)

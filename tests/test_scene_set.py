@@ -88,6 +88,7 @@ def test_set_env_is_lazy_and_bounds_the_pose_by_the_largest_scene():
         SceneSetEnv("1bed-01,nosuch", wads_dir=WADS)
 
 
+@pytest.mark.engine  # makes the scenes' envs
 def test_a_start_share_reaches_every_scene_s_env_made_before_or_after(make_set):
     env = make_set(observations=("pose",))
     (first,) = env.open_envs.values()  # the template, made with the set
