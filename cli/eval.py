@@ -176,8 +176,8 @@ def eval_command(
         fail("--scene and --scenes exclude each other: name one scene or one scene set")
     else:
         envs = envs or DEFAULT_EVAL_ENVS
+        check_output("--json", json_out)  # before any work, reading the checkpoint too
         if scene is None and scenes is None:
-            check_output("--json", json_out)  # before any work, reading the checkpoint too
             scene, scenes = _trained_in(checkpoint)
         if scenes is not None:
             evaluate_scene_set(
@@ -305,13 +305,13 @@ def _evaluate(
     table: Callable[[dict[str, Any]], list[str]],
     json_out: Path | None,
 ) -> None:
-    """Build what ``scenes`` lacks, ``run`` the evaluation, print its ``table``, write JSON."""
+    """Build what ``scenes`` lacks, ``run`` the evaluation, print its ``table``, write JSON
+    (to ``json_out``, which `eval_command` checked before any work)."""
     from vin_doom.agents.checkpoint import CheckpointError
     from vin_doom.agents.evaluate import to_json
     from vin_doom.build.scenes import build_missing
     from vin_doom.files import write_atomic
 
-    check_output("--json", json_out)  # before, not after, the work
     with one_line_errors(CheckpointError):
         start_env_server()  # the episodes run on vector envs, one per scene
         build_missing(scenes)  # once, before any episode
