@@ -33,6 +33,7 @@ TUNING = "Hyperparameters"
 TUNED = (
     "gamma",
     "reward_scale",
+    "advantage_ema",
     "anneal_lr",
     "adam_eps",
     "ent_coef",

@@ -178,13 +178,18 @@ def test_n_step_returns_truncated_at_rollout_end_bootstraps_next_value():
     assert returns.item() == pytest.approx(1 + 0.9 * 5)
 
 
-@pytest.mark.parametrize(
-    ("overlap", "normalize"),
-    [(True, False), (False, False), (True, True)],
-    ids=["overlap", "synchronous", "normalized-advantages"],
-)
-def test_learns_the_corridor(tmp_path, overlap, normalize):
-    result = run(config(tmp_path, "a", overlap=overlap, normalize_advantages=normalize))
+#: The A2C loops the corridor test runs: their config overrides.
+CORRIDOR_LOOPS = {
+    "overlap": {"overlap": True},
+    "synchronous": {"overlap": False},
+    "normalized-advantages": {"overlap": True, "normalize_advantages": True},
+    "running-advantage-statistics": {"overlap": True, "advantage_ema": 0.1},
+}
+
+
+@pytest.mark.parametrize("loop", CORRIDOR_LOOPS.values(), ids=CORRIDOR_LOOPS.keys())
+def test_learns_the_corridor(tmp_path, loop):
+    result = run(config(tmp_path, "a", **loop))
     cfg = A2CConfig(**load_checkpoint(result.checkpoint)["config"])
     assert result.update == cfg.num_updates == 120
     assert result.game_frames == result.agent_steps == 120 * 10  # frame skip 1

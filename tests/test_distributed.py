@@ -52,6 +52,8 @@ AS_ONE = {
     },
     # The return statistics summed over the ranks: one process's, and its rewards.
     "a2c-reward-norm": {"algo": "a2c", "reward_norm": True, "adam_eps": 1.0},
+    # The advantage statistics summed over the ranks: one process's.
+    "a2c-advantage-ema": {"algo": "a2c", "advantage_ema": 0.2, "adam_eps": 1.0},
     # The curriculum's episodes counted from every rank: one process's share and starts.
     "a2c-curriculum": {"algo": "a2c", "curriculum": True, "curriculum_start": 0.2, "adam_eps": 1.0},
     # One minibatch, one epoch: the update one process makes, whatever the permutation.

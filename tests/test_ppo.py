@@ -128,6 +128,7 @@ LOOPS = {
     "overlap": {"overlap": True},
     "synchronous": {"overlap": False},
     "reward-norm": {"overlap": True, "reward_norm": True},
+    "advantage-ema": {"overlap": False, "advantage_ema": 0.1},
     "curriculum": {"overlap": True, "curriculum": True, "curriculum_start": 0.2},
     "decoupled": {"overlap": True, "decoupled": True},
 }
@@ -158,6 +159,9 @@ def test_learns_the_corridor(tmp_path, loop):
     stats = saved.get("reward_stats")
     assert (stats is not None) == cfg.reward_norm
     assert stats is None or (stats["count"] > updates * 64 / 2 and 0 < stats["var"] < 1)
+    # Running advantage statistics: in the checkpoint, of the corridor's advantages.
+    assert ("advantage_stats" in saved) == (cfg.advantage_ema is not None)
+    assert cfg.advantage_ema is None or saved["advantage_stats"]["var"] > 0
     # The curriculum widens from the start share to every start as the corridor is learnt.
     assert ("curriculum" in saved) == cfg.curriculum
     if cfg.curriculum:

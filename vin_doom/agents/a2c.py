@@ -79,7 +79,7 @@ def learn(
         rollout.obs.flatten(0, 1), rollout.actions.flatten()
     )
     advantages = rollout.advantages.flatten()
-    if config.normalize_advantages:
+    if config.batch_normalized_advantages:
         advantages = _normalized(advantages, mask, count)
     if config.overlap:
         # The rollout came from the actor, one update behind: weight each step by

@@ -109,10 +109,13 @@ def save_checkpoint(
     episodes: int = 0,
     recent_episodes: list[list[float]] | None = None,
     reward_stats: dict[str, float] | None = None,
+    advantage_stats: dict[str, float] | None = None,
     curriculum: dict[str, Any] | None = None,
 ) -> Path:
-    """Write a checkpoint to ``path`` atomically; returns ``path``. ``reward_stats`` and
-    ``curriculum``: the states of `vin_doom.agents.reward_norm.RewardNormalizer` and
+    """Write a checkpoint to ``path`` atomically; returns ``path``. ``reward_stats``,
+    ``advantage_stats`` and ``curriculum``: the states of
+    `vin_doom.agents.reward_norm.RewardNormalizer`,
+    `vin_doom.agents.advantage_norm.AdvantageNormalizer` and
     `vin_doom.agents.curriculum.Curriculum`, in runs that have them."""
     path = Path(path)
     data = {
@@ -130,7 +133,12 @@ def save_checkpoint(
         "rng": rng_state(),
         "recent_episodes": [list(map(float, e)) for e in recent_episodes or []],
     }
-    for name, state in (("reward_stats", reward_stats), ("curriculum", curriculum)):
+    states = (
+        ("reward_stats", reward_stats),
+        ("advantage_stats", advantage_stats),
+        ("curriculum", curriculum),
+    )
+    for name, state in states:
         if state is not None:
             data[name] = dict(state)
     _write(path, data)

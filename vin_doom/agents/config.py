@@ -180,6 +180,13 @@ class A2CConfig:
         "Standardise the advantages (mean 0, std 1 over the valid steps): of each update "
         "(a2c), of each minibatch (ppo).",
     )
+    advantage_ema: float | None = _help(
+        None,
+        "Standardise the advantages with a moving average of every rollout's mean and "
+        "variance, this weight on the newest, instead of each batch's own: a rollout without "
+        "a rare reward (the sparse reward's arrival) then keeps its small scale rather than "
+        "its noise being blown up to std 1 (vin_doom.agents.advantage_norm). Default off.",
+    )
     lr: float | None = _per_algo("lr", "Adam learning rate.")
     anneal_lr: bool | None = _per_algo(
         "anneal_lr", "Decay the learning rate linearly to 0 over the run's updates."
@@ -319,6 +326,12 @@ class A2CConfig:
         return {target: weight for target, weight in weights.items() if weight > 0}
 
     @property
+    def batch_normalized_advantages(self) -> bool:
+        """Whether the update standardises the advantages with its own batch's statistics:
+        ``normalize_advantages``, unless ``advantage_ema`` has the loop do it (running)."""
+        return bool(self.resolved().normalize_advantages) and self.advantage_ema is None
+
+    @property
     def steps_per_update(self) -> int:
         """Agent steps per update."""
         resolved = self.resolved()
@@ -370,6 +383,12 @@ class A2CConfig:
             raise ValueError("gae_lambda must be in [0, 1]")
         if any(getattr(resolved, name) < 0 for name in AUX_WEIGHTS.values()):
             raise ValueError("auxiliary loss weights must be >= 0")
+        if self.advantage_ema is not None and not 0 < self.advantage_ema <= 1:
+            raise ValueError("advantage_ema must be in (0, 1]")
+        if self.advantage_ema is not None and self.normalize_advantages is False:
+            raise ValueError(
+                "--advantage-ema standardises the advantages: drop --no-normalize-advantages"
+            )
         if not resolved.reward_scale > 0:
             raise ValueError("reward_scale must be > 0")
         if self.value_huber is not None and not self.value_huber > 0:

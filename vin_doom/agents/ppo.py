@@ -180,10 +180,11 @@ def _step(
     log_ratio = log_prob - (minibatch["log_probs"] if proximal is None else proximal)
     ratio = log_ratio.exp()
     advantages = minibatch["advantages"]
-    if config.normalize_advantages and distributed.active():  # over every rank's share
+    normalize = config.batch_normalized_advantages
+    if normalize and distributed.active():  # over every rank's share
         mean, std = distributed.mean_std(advantages)
         advantages = (advantages - mean) / (std + 1e-8)
-    elif config.normalize_advantages:
+    elif normalize:
         # Population std: defined for a minibatch of one (rollouts in tests are tiny).
         advantages = (advantages - advantages.mean()) / (advantages.std(correction=0) + 1e-8)
     clip = config.clip_coef

@@ -58,6 +58,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from torch import nn
 
 from vin_doom.agents import a2c, distributed, ppo
+from vin_doom.agents.advantage_norm import AdvantageNormalizer
 from vin_doom.agents.checkpoint import (
     CHECKPOINT_NAME,
     CheckpointError,
@@ -123,6 +124,7 @@ VALUES_BEFORE_THE_FIELD = {
     "anneal_lr": False,
     "reward_scale": 1.0,
     "reward_norm": False,
+    "advantage_ema": None,
     "curriculum": False,
     "curriculum_start": A2CConfig.default("curriculum_start"),
     "curriculum_target": A2CConfig.default("curriculum_target"),
@@ -323,6 +325,8 @@ def _updates(
         with torch.no_grad():  # -- advantages: n-step returns (a2c) or GAE (ppo) ---------
             next_value = policy(next_obs)[1].flatten()
         run.algorithm.estimate(rollout, next_value, config)
+        if run.advantage_norm is not None:
+            run.advantage_norm.normalize(rollout, world.total)
         run.share(stop=bool(stop_requests))  # distributed: statistics, and a stop any asked
         # -- the update: its losses come back now, or (overlap) with the next submit -------
         run.record(learner.submit(rollout))
@@ -365,6 +369,9 @@ class TrainingRun:
         self.all_restarts = 0
         self.allreduce_before = distributed.allreduce_seconds()
         self.reward_norm = RewardNormalizer(config.gamma) if config.reward_norm else None
+        self.advantage_norm = (
+            None if config.advantage_ema is None else AdvantageNormalizer(config.advantage_ema)
+        )
         self.curriculum = (
             Curriculum(config.curriculum_start, config.curriculum_target)
             if config.curriculum
@@ -406,6 +413,8 @@ class TrainingRun:
             run.episodes = int(data.get("episodes", 0))
             if run.reward_norm is not None:
                 run.reward_norm.load(data["reward_stats"])
+            if run.advantage_norm is not None:
+                run.advantage_norm.load(data["advantage_stats"])
             if run.curriculum is not None:
                 run.curriculum.load(data["curriculum"])
             if run.start_update % config.checkpoint_every:
@@ -587,6 +596,7 @@ class TrainingRun:
             episodes=self.episodes,
             recent_episodes=list(self.recent),
             reward_stats=None if self.reward_norm is None else self.reward_norm.state(),
+            advantage_stats=None if self.advantage_norm is None else self.advantage_norm.state(),
             curriculum=None if self.curriculum is None else self.curriculum.state(),
         )
 
