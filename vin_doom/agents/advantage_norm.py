@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import torch
 
+from vin_doom.agents.reward_norm import moments
 from vin_doom.agents.rollout import Rollout
 
 #: Added to the variance before the square root.
@@ -41,12 +42,7 @@ class AdvantageNormalizer:
         """Standardise ``rollout.advantages`` in place with the statistics that include its
         valid steps; ``total`` sums a tensor over the ranks (distributed)."""
         sample = rollout.advantages[rollout.valid].double()
-        count, sums, squares = (
-            float(m)
-            for m in total(
-                torch.stack([sample.new_tensor(len(sample)), sample.sum(), sample.square().sum()])
-            )
-        )
+        count, sums, squares = (float(m) for m in moments(sample, total))
         if count > 0:
             mean = sums / count
             var = max(squares / count - mean**2, 0.0)

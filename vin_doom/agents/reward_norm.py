@@ -33,6 +33,14 @@ EPSILON = 1e-8
 PRIOR_COUNT = 1e-4
 
 
+def moments(
+    sample: torch.Tensor, total: Callable[[torch.Tensor], torch.Tensor] = lambda t: t
+) -> torch.Tensor:
+    """``[count, sum, sum of squares]`` of ``sample``, summed over the ranks by ``total``:
+    one all-reduce gives the statistics of every rank's batch."""
+    return total(torch.stack([sample.new_tensor(len(sample)), sample.sum(), sample.square().sum()]))
+
+
 @dataclass
 class RewardNormalizer:
     """The running mean and variance of the discounted return (``gamma``) over every valid
@@ -63,11 +71,7 @@ class RewardNormalizer:
             running = torch.where(ended[step], 0.0, running)
         self.running = running
         sample = returns[rollout.valid]  # an autoreset step is no transition
-        self.add(
-            total(
-                torch.stack([sample.new_tensor(len(sample)), sample.sum(), sample.square().sum()])
-            )
-        )
+        self.add(moments(sample, total))
         rollout.rewards /= math.sqrt(self.var + EPSILON)
 
     def add(self, moments: torch.Tensor) -> None:
