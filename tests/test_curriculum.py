@@ -1,6 +1,7 @@
 """The start-distance curriculum's rule (`vin_doom.agents.curriculum`); the trainer's use of
 it is in tests/test_ppo.py (it widens as the corridor is learnt, and resumes exactly)."""
 
+from vin_doom.agents.config import A2CConfig
 from vin_doom.agents.curriculum import GROWTH, WINDOW, Curriculum
 
 
@@ -54,3 +55,21 @@ def test_it_is_done_at_every_start_with_a_full_window_there():
     for _ in range(WINDOW):
         curriculum.count(0.0)
     assert curriculum.done()  # done says where the episodes come from, not how they went
+
+
+def test_the_sparse_reward_turns_the_curriculum_on_and_the_a2c_models_aux_losses():
+    for model in ("a2c", "ts", "ats"):
+        assert A2CConfig(model=model, shaping=0.0).resolved().curriculum is True
+        assert A2CConfig(model=model).resolved().curriculum is False  # shaping 1
+        assert A2CConfig(model=model, shaping=0.5).resolved().curriculum is False
+    sparse_a2c = A2CConfig(model="a2c", shaping=0.0).resolved()
+    assert (sparse_a2c.aux_depth, sparse_a2c.aux_goal, sparse_a2c.aux_pointgoal) == (1, 1, 0)
+    assert A2CConfig(model="ats", shaping=0.0).resolved().aux_weights == {}
+    assert A2CConfig(model="a2c").resolved().aux_weights == {}
+    assert A2CConfig(model="a2c", algo="a2c", shaping=0.0).resolved().aux_depth == 1
+    # an explicit value wins, and what a checkpoint stores is resolved
+    explicit = A2CConfig(model="a2c", shaping=0.0, curriculum=False, aux_goal=0.0).resolved()
+    assert (explicit.curriculum, explicit.aux_depth, explicit.aux_goal) == (False, 1, 0)
+    assert A2CConfig(curriculum=True).resolved().curriculum is True
+    assert A2CConfig(shaping=0.0).as_dict()["curriculum"] is True
+    assert "1.0 for the a2c model" in A2CConfig.help("aux_goal")

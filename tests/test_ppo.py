@@ -163,8 +163,9 @@ def test_learns_the_corridor(tmp_path, loop):
     assert ("advantage_stats" in saved) == (cfg.advantage_ema is not None)
     assert cfg.advantage_ema is None or saved["advantage_stats"]["var"] > 0
     # The curriculum widens from the start share to every start as the corridor is learnt.
-    assert ("curriculum" in saved) == cfg.curriculum
-    if cfg.curriculum:
+    curriculum = cfg.resolved().curriculum  # None: on with the sparse reward alone
+    assert ("curriculum" in saved) == curriculum
+    if curriculum:
         shares = [float(row["start_share"]) for row in rows]
         assert shares == sorted(shares) and shares[-1] == saved["curriculum"]["share"] == 1.0
         assert shares[0] < 1

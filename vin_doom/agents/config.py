@@ -67,6 +67,15 @@ ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
         "overlap": False,
     },
 }
+#: The defaults of the paper's sparse reward (``shaping`` 0), per model, over the
+#: algorithm's: every run without the start-distance curriculum rose to 0.2-0.5 training
+#: success in 4bed and fell back, and the A2C model, which has no tutor, learned with it only
+#: beside the auxiliary losses (docs/results.md). Measured with PPO.
+SPARSE_DEFAULTS: dict[str, dict[str, Any]] = {
+    "a2c": {"curriculum": True, "aux_depth": 1.0, "aux_goal": 1.0},
+    "ts": {"curriculum": True},
+    "ats": {"curriculum": True},
+}
 #: Auxiliary target (`vin_doom.envs.wrappers.AUX_TARGETS`) -> the field holding its weight.
 AUX_WEIGHTS = {"depth": "aux_depth", "goal": "aux_goal", "pointgoal": "aux_pointgoal"}
 #: The settings only PPO reads.
@@ -120,11 +129,20 @@ def _shown(value: Any) -> str:
     return str(value)
 
 
+def _sparse_shown(name: str) -> str:
+    """Where `SPARSE_DEFAULTS` sets field ``name``, as help text writes it."""
+    models = [model for model, values in SPARSE_DEFAULTS.items() if name in values]
+    if not models:
+        return ""
+    value = _shown(SPARSE_DEFAULTS[models[0]][name])
+    return f"; with --shaping 0 (the sparse reward), {value} for the {choices(tuple(models))} model"
+
+
 def _per_algo(name: str, text: str) -> Any:
-    """A field defaulting to None, "its algorithm's default" (`ALGO_DEFAULTS`), which the
-    help text lists."""
+    """A field defaulting to None, "its algorithm's default" (`ALGO_DEFAULTS`, and
+    `SPARSE_DEFAULTS` under the sparse reward), which the help text lists."""
     shown = ", ".join(f"{algo} {_shown(values[name])}" for algo, values in ALGO_DEFAULTS.items())
-    return field(default=None, metadata={"help": f"{text} Default: {shown}."})
+    return field(default=None, metadata={"help": f"{text} Default: {shown}{_sparse_shown(name)}."})
 
 
 @dataclass
@@ -165,11 +183,13 @@ class A2CConfig:
         "Divide the learner's rewards by a running std of the discounted return (after "
         "--reward-scale; Gymnasium's NormalizeReward, once per rollout): a scale per scene.",
     )
-    curriculum: bool = _help(
-        False,
+    curriculum: bool | None = _help(
+        None,
         "Start-distance curriculum: episodes start among the --curriculum-start share of "
         "start cells nearest the goal, doubled whenever training success there reaches "
-        "--curriculum-target, up to all of them.",
+        "--curriculum-target, up to all of them. Default: on with --shaping 0 (the sparse "
+        "reward), where runs without it rise and fall back (docs/results.md); off with the "
+        "shaping, which needs none.",
     )
     curriculum_start: float = _help(0.1, "Curriculum: the first share of the start cells.")
     curriculum_target: float = _help(
@@ -301,9 +321,11 @@ class A2CConfig:
         return next(f.default for f in dataclasses.fields(cls) if f.name == name)
 
     def resolved(self) -> A2CConfig:
-        """This config with each per-algorithm setting left None set to ``algo``'s default
-        (`ALGO_DEFAULTS`); itself if there is none (an unknown algo is `check`'s to refuse)."""
-        defaults = ALGO_DEFAULTS.get(self.algo, {})
+        """This config with each setting left None set to its default: ``model``'s
+        `SPARSE_DEFAULTS` under the sparse reward, else ``algo``'s (`ALGO_DEFAULTS`), else
+        no curriculum; itself if there is none (an unknown algo is `check`'s to refuse)."""
+        sparse = SPARSE_DEFAULTS.get(self.model, {}) if self.shaping == 0 else {}
+        defaults = {"curriculum": False, **ALGO_DEFAULTS.get(self.algo, {}), **sparse}
         missing = {name: value for name, value in defaults.items() if getattr(self, name) is None}
         return dataclasses.replace(self, **missing) if missing else self
 

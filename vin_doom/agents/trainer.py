@@ -226,7 +226,7 @@ def train(
     `World.share_of` the run's config, and rank 0 alone writes the run folder.
     """
     config.check()
-    config = config.resolved()  # the per-algorithm defaults, from here on and in the checkpoint
+    config = config.resolved()  # the defaults left to None, from here on and in the checkpoint
     torch.set_num_threads(config.torch_threads)
     with distributed.joined(config.device) as world:
         if progress:
