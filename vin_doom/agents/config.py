@@ -131,11 +131,12 @@ def _shown(value: Any) -> str:
 
 def _sparse_shown(name: str) -> str:
     """Where `SPARSE_DEFAULTS` sets field ``name``, as help text writes it."""
-    models = [model for model, values in SPARSE_DEFAULTS.items() if name in values]
-    if not models:
-        return ""
-    value = _shown(SPARSE_DEFAULTS[models[0]][name])
-    return f"; with --shaping 0 (the sparse reward), {value} for the {choices(tuple(models))} model"
+    shown = [
+        f"{_shown(values[name])} for the {model} model"
+        for model, values in SPARSE_DEFAULTS.items()
+        if name in values
+    ]
+    return f"; with --shaping 0 (the sparse reward), {', '.join(shown)}" if shown else ""
 
 
 def _per_algo(name: str, text: str) -> Any:

@@ -74,9 +74,10 @@ class RewardNormalizer:
         self.add(moments(sample, total))
         rollout.rewards /= math.sqrt(self.var + EPSILON)
 
-    def add(self, moments: torch.Tensor) -> None:
-        """Merge a batch given as ``[count, sum, sum of squares]`` (Chan et al.'s update)."""
-        count, total, squares = (float(m) for m in moments)
+    def add(self, batch: torch.Tensor) -> None:
+        """Merge a batch given as its `moments`, ``[count, sum, sum of squares]`` (Chan et
+        al.'s update)."""
+        count, total, squares = (float(m) for m in batch)
         if count == 0:
             return
         batch_mean = total / count
